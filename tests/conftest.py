@@ -35,3 +35,59 @@ def bandai_dir() -> Path:
 def oracles_dir() -> Path:
     """Reference statistics (R / JASP outputs) for the analysis tests."""
     return _shared_dir("oracles")
+
+
+def _service_problems() -> list[str]:
+    """Return what is wrong with the real services CI must test against."""
+    problems = []
+    db_url = os.environ.get("DATABASE_URL", "")
+    broker = os.environ.get("CELERY_BROKER_URL", "")
+    if not db_url.startswith(("postgres://", "postgresql://")):
+        problems.append("DATABASE_URL must point at PostgreSQL in CI")
+    else:
+        import psycopg
+
+        try:
+            psycopg.connect(db_url.replace("/kinopsis", "/postgres"), connect_timeout=5).close()
+        except psycopg.Error as exc:
+            problems.append(f"PostgreSQL unreachable at {db_url}: {exc}")
+    if not broker.startswith("redis://"):
+        problems.append("CELERY_BROKER_URL must point at Redis in CI")
+    else:
+        import redis
+
+        try:
+            redis.Redis.from_url(broker, socket_connect_timeout=5).ping()
+        except redis.RedisError as exc:
+            problems.append(f"Redis unreachable at {broker}: {exc}")
+    return problems
+
+
+def pytest_sessionstart(session: pytest.Session) -> None:
+    if IN_CI:
+        problems = _service_problems()
+        if problems:
+            raise pytest.UsageError("CI needs the real services: " + "; ".join(problems))
+
+
+@pytest.fixture(scope="session")
+def redis_url() -> str:
+    """The real Redis broker URL; skips on a machine without one (fails in CI)."""
+    url = os.environ.get("CELERY_BROKER_URL", "")
+    if not url.startswith("redis://"):
+        if IN_CI:
+            pytest.fail("CELERY_BROKER_URL must point at Redis in CI")
+        pytest.skip("no Redis broker configured (CELERY_BROKER_URL unset)")
+    return url
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _live_server_backlog() -> None:
+    """Give Django's test server a listen backlog like gunicorn's (2048), not socketserver's 5.
+
+    The concurrency tests open 50 connections at once; with a backlog of 5 the kernel resets
+    the surplus before the server sees them, which says nothing about the app.
+    """
+    from django.core.servers.basehttp import ThreadedWSGIServer
+
+    ThreadedWSGIServer.request_queue_size = 256

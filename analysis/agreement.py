@@ -1,0 +1,252 @@
+"""Agreement of each participant with the rest of their group (paper, section 7.1.2).
+
+The score feeds Tukey's fences (:mod:`analysis.outliers`): a participant who agrees with their
+group much less than the others do is flagged. An *item* is one presentation of one clip,
+``(clip, repetition)``; a participant's answer to an item is their forced choice. Items are
+only compared within a group (the groups saw different stimuli).
+
+Implementations used: :func:`sklearn.metrics.cohen_kappa_score` (Cohen's kappa),
+:func:`statsmodels.stats.inter_rater.fleiss_kappa` (Fleiss' kappa) and
+:func:`krippendorff.alpha` (Krippendorff's alpha, nominal). Only the leave-one-out
+bookkeeping is written here.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Sequence
+
+import krippendorff
+import numpy as np
+import pandas as pd
+from scipy import stats
+from sklearn.metrics import cohen_kappa_score
+from statsmodels.stats.inter_rater import fleiss_kappa
+
+from analysis.measures import emotion_labels
+
+__all__ = ["METHODS", "SCORE_COLUMNS", "participant_agreement"]
+
+#: The methods, in words (for the report's methods paragraph).
+METHODS: dict[str, str] = {
+    "loo-kappa": (
+        "leave-one-out Cohen's kappa: the participant's forced choices against the modal "
+        "choice of the other members of their group for the same clip and presentation "
+        "(ties broken by label order), chance-corrected as Cohen's kappa "
+        "(scikit-learn cohen_kappa_score)"
+    ),
+    "pairwise-kappa": (
+        "mean pairwise Cohen's kappa of the participant with each other member of their "
+        "group, over the presentations both answered (scikit-learn cohen_kappa_score)"
+    ),
+    "delta-fleiss": (
+        "change in the group's Fleiss' kappa when the participant is left out, "
+        "kappa(all) - kappa(without the participant), over the presentations answered by "
+        "every member (statsmodels fleiss_kappa)"
+    ),
+    "delta-alpha": (
+        "change in the group's nominal Krippendorff's alpha when the participant is left "
+        "out, alpha(all) - alpha(without the participant) (krippendorff package)"
+    ),
+    "loo-r": (
+        "leave-one-out Pearson correlation of the participant's ratings with the mean rating "
+        "of the other members of their group for the same clip and presentation "
+        "(scipy pearsonr)"
+    ),
+}
+#: Columns of the result of :func:`participant_agreement`.
+SCORE_COLUMNS: tuple[str, ...] = ("participant", "group", "score", "n_items")
+_RATINGS = ("valence", "arousal")
+
+
+def participant_agreement(
+    responses: pd.DataFrame,
+    *,
+    method: str = "loo-kappa",
+    group_col: str = "group",
+    labels: Sequence[str] | None = None,
+    rating: str = "valence",
+) -> pd.DataFrame:
+    """Agreement score of each participant with the other members of their group.
+
+    Parameters
+    ----------
+    responses : pandas.DataFrame
+        The export (:func:`analysis.io.load_responses`), one row per response.
+    method : {"loo-kappa", "pairwise-kappa", "delta-fleiss", "delta-alpha", "loo-r"}
+        See :data:`METHODS`. Higher is better for every method: a participant who lowers the
+        group's agreement gets a negative delta.
+    group_col : str
+        The column defining whom a participant is compared with.
+    labels : sequence of str, optional
+        The categories of the forced choice (default: those in the data).
+    rating : {"valence", "arousal"}
+        The rating used by ``method="loo-r"``.
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per participant: ``participant, group, score, n_items`` (``n_items``: the
+        items the score is computed on). ``score`` is NaN when undefined (e.g. a group of one,
+        or a kappa with a single category on both sides).
+
+    Notes
+    -----
+    ``loo-kappa`` (default): for participant ``i`` and item ``j``, the reference answer is
+    the most frequent answer of the other members of ``i``'s group to ``j``; ``score_i =
+    kappa(answers_i, reference_i)``, Cohen's (1960) kappa, i.e. observed agreement corrected
+    by the agreement expected from the two marginal distributions. A diligent rater's kappa
+    is well above 0, a random clicker's near 0.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from analysis.simulate import simulate_responses
+    >>> sim = simulate_responses(n_per_group=8, groups=["a", "b"],
+    ...                          labels=["anger", "joy", "sadness"], rng=np.random.default_rng(0))
+    >>> participant_agreement(sim.responses).columns.tolist()
+    ['participant', 'group', 'score', 'n_items']
+    """
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
+    if group_col not in responses.columns:
+        raise ValueError(f"group_col: no column {group_col!r} in responses")
+    if rating not in _RATINGS:
+        raise ValueError(f"rating must be 'valence' or 'arousal', got {rating!r}")
+    labels = emotion_labels(responses, labels=labels)
+    rows = []
+    for group, members in responses.groupby(group_col, sort=True, observed=True):
+        if method == "loo-r":
+            matrix = members.pivot_table(
+                index="participant", columns=["clip", "repetition"], values=rating, aggfunc="first"
+            )
+            scores = _loo_correlation(matrix.to_numpy(dtype=float))
+        else:
+            codes = members.assign(
+                code=pd.Categorical(members["chosen_emotion"], categories=labels).codes
+            )
+            matrix = codes.pivot_table(
+                index="participant", columns=["clip", "repetition"], values="code", aggfunc="first"
+            )
+            answers = matrix.to_numpy(dtype=float)  # NaN where not answered
+            scores = _SCORERS[method](answers, len(labels))
+        for participant, (score, n_items) in zip(matrix.index, scores, strict=True):
+            rows.append((participant, group, score, n_items))
+    out = pd.DataFrame(rows, columns=list(SCORE_COLUMNS))
+    out["score"] = out["score"].astype(float)
+    out["n_items"] = out["n_items"].astype(np.int64)
+    return out
+
+
+def _loo_kappa(answers: np.ndarray, n_labels: int) -> list[tuple[float, int]]:
+    """answers: (n_raters, n_items) label codes, NaN = missing."""
+    answered = ~np.isnan(answers)
+    onehot = np.zeros((*answers.shape, n_labels))
+    r, j = np.nonzero(answered)
+    onehot[r, j, answers[r, j].astype(int)] = 1.0
+    counts = onehot.sum(axis=0)  # (n_items, n_labels)
+    out = []
+    for i in range(answers.shape[0]):
+        others = counts - onehot[i]
+        usable = answered[i] & (others.sum(axis=1) > 0)
+        reference = others.argmax(axis=1)  # first label wins a tie
+        out.append(
+            (_kappa(answers[i, usable].astype(int), reference[usable], n_labels), int(usable.sum()))
+        )
+    return out
+
+
+def _pairwise_kappa(answers: np.ndarray, n_labels: int) -> list[tuple[float, int]]:
+    n = answers.shape[0]
+    kappas = np.full((n, n), np.nan)
+    for a in range(n):
+        for b in range(a + 1, n):
+            both = ~np.isnan(answers[a]) & ~np.isnan(answers[b])
+            if both.any():
+                kappas[a, b] = kappas[b, a] = _kappa(
+                    answers[a, both].astype(int), answers[b, both].astype(int), n_labels
+                )
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # a rater with no partner: NaN
+        means = np.nanmean(kappas, axis=1)
+    n_items = (~np.isnan(answers)).sum(axis=1)
+    return [(float(m), int(k)) for m, k in zip(means, n_items, strict=True)]
+
+
+def _delta_fleiss(answers: np.ndarray, n_labels: int) -> list[tuple[float, int]]:
+    complete = ~np.isnan(answers).any(axis=0)
+    table = answers[:, complete].astype(int)
+    if table.shape[0] < 3 or table.shape[1] == 0:
+        return [(np.nan, int(table.shape[1]))] * answers.shape[0]
+
+    def kappa(rows: np.ndarray) -> float:
+        counts = np.stack([(rows == c).sum(axis=0) for c in range(n_labels)], axis=1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return float(fleiss_kappa(counts, method="fleiss"))
+
+    everyone = kappa(table)
+    keep = np.ones(table.shape[0], dtype=bool)
+    out = []
+    for i in range(table.shape[0]):
+        keep[i] = False
+        out.append((everyone - kappa(table[keep]), int(table.shape[1])))
+        keep[i] = True
+    return out
+
+
+def _delta_alpha(answers: np.ndarray, n_labels: int) -> list[tuple[float, int]]:
+    n_items = (~np.isnan(answers)).sum(axis=1)
+    if answers.shape[0] < 3:
+        return [(np.nan, int(k)) for k in n_items]
+
+    def alpha(rows: np.ndarray) -> float:
+        return float(
+            krippendorff.alpha(
+                reliability_data=rows,
+                level_of_measurement="nominal",
+                value_domain=list(range(n_labels)),
+            )
+        )
+
+    everyone = alpha(answers)
+    keep = np.ones(answers.shape[0], dtype=bool)
+    out = []
+    for i in range(answers.shape[0]):
+        keep[i] = False
+        out.append((everyone - alpha(answers[keep]), int(n_items[i])))
+        keep[i] = True
+    return out
+
+
+def _loo_correlation(ratings: np.ndarray) -> list[tuple[float, int]]:
+    answered = ~np.isnan(ratings)
+    totals = np.nansum(ratings, axis=0)
+    counts = answered.sum(axis=0)
+    out = []
+    for i in range(ratings.shape[0]):
+        own = np.where(answered[i], ratings[i], 0.0)
+        n_others = counts - answered[i]
+        usable = answered[i] & (n_others > 0)
+        others_mean = (totals - own)[usable] / n_others[usable]
+        x = ratings[i, usable]
+        if usable.sum() < 3 or np.ptp(x) == 0 or np.ptp(others_mean) == 0:
+            out.append((np.nan, int(usable.sum())))
+        else:
+            out.append((float(stats.pearsonr(x, others_mean).statistic), int(usable.sum())))
+    return out
+
+
+def _kappa(a: np.ndarray, b: np.ndarray, n_labels: int) -> float:
+    if len(a) == 0:
+        return np.nan
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # one category on both sides: NaN
+        return float(cohen_kappa_score(a, b, labels=list(range(n_labels))))
+
+
+_SCORERS = {
+    "loo-kappa": _loo_kappa,
+    "pairwise-kappa": _pairwise_kappa,
+    "delta-fleiss": _delta_fleiss,
+    "delta-alpha": _delta_alpha,
+}

@@ -1,0 +1,42 @@
+"""``python -m analysis report RESPONSES.csv --out DIR [--between COLUMN]``.
+
+Run the whole analysis on the platform's tidy export and write the report (report.html,
+anova.csv, participants.csv, posthoc.csv, figures as PNG and SVG) into DIR. Input errors
+become one line on stderr and exit status 2 (see ``analysis/__main__.py``).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+HELP = "write the statistical report (HTML, CSV tables, figures) of a response export"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("responses", type=Path, help="the platform's tidy export (CSV)")
+    parser.add_argument("--out", type=Path, required=True, help="output directory")
+    parser.add_argument("--between", default="group",
+                        help="between-subject column of the export (default: group)")
+    parser.add_argument("--labels", default=None,
+                        help="comma-separated emotion labels in report order (default: sorted)")
+    parser.add_argument("--k", type=float, default=1.5, help="Tukey fence multiplier")
+    parser.add_argument("--correction", choices=("auto", "always", "never"), default="auto",
+                        help="Greenhouse-Geisser correction rule (default: auto)")
+    parser.add_argument("--alpha", type=float, default=0.05, help="level of Mauchly's test")
+    parser.add_argument("--no-figures", action="store_true", help="tables only")
+
+
+def run(args: argparse.Namespace) -> int:
+    # Imported here so that `python -m analysis --help` does not load matplotlib.
+    from analysis.pipeline import run_analysis
+    from analysis.report import write_report
+
+    labels = [s.strip() for s in args.labels.split(",")] if args.labels else None
+    result = run_analysis(
+        args.responses, between=args.between, labels=labels, k=args.k,
+        correction=args.correction, alpha=args.alpha,
+    )
+    paths = write_report(result, args.out, figures=not args.no_figures)
+    print(paths["report"])
+    return 0

@@ -1,0 +1,329 @@
+"""The whole analysis of section 7 of Carreno-Medrano, Gibet & Marteau (2018), in one call.
+
+``run_analysis`` chains the library's steps in the paper's order and keeps every table:
+
+1. validate the tidy export (``io.load_responses``) and the between-subject factor;
+2. agreement of each participant with the rest of their group (``agreement``);
+3. Tukey fences on the agreement scores within each group, exclusion (``outliers``);
+4. per participant x intended emotion: accuracy, mean valence, mean arousal (``measures``);
+5. a two-way mixed ANOVA per dependent variable (``anova``), post-hoc tests (``posthoc``);
+6. confusion matrices, per-clip accuracy, test-retest, accuracy against chance, Hu.
+
+Missing data: every participant must have responses for every intended emotion (the design
+shows every clip to everyone); an empty cell is an export error. A participant whose cell
+mean of one dependent variable is missing (all ratings of that emotion left blank) is left
+out of that variable's ANOVA (``mixed_anova(nan_policy="listwise")``) and post-hoc tests
+(listwise deletion) and recorded in ``AnalysisResult.listwise``.
+
+Nothing here computes a statistic itself: this module only orders the calls, checks the
+input once, and records what was run so the report and the methods paragraph can say it.
+"""
+
+from __future__ import annotations
+
+import platform
+from dataclasses import dataclass, field
+from importlib import metadata
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from analysis import agreement as _agreement
+from analysis import anova as _anova
+from analysis import io as _io
+from analysis import measures as _measures
+from analysis import outliers as _outliers
+from analysis import posthoc as _posthoc
+
+__all__ = ["AnalysisResult", "DVS", "WITHIN", "SUBJECT", "run_analysis", "software_versions"]
+
+DVS: tuple[str, ...] = ("accuracy", "valence", "arousal")
+WITHIN = "intended_emotion"
+SUBJECT = "participant"
+ANOVA_COLUMNS: tuple[str, ...] = (
+    "dv", "source", "df1", "df2", "F", "p_unc", "eps", "df1_gg", "df2_gg", "p_gg",
+    "n2", "np2", "ges",
+)
+# Columns that identify a response rather than a participant: never a between factor.
+_NOT_BETWEEN = {
+    "participant", "clip", "intended_emotion", "chosen_emotion", "correct", "valence",
+    "arousal", "response_ms", "served_at", "answered_at", "repetition", "position",
+}
+# The report's words for the rule -> the value ``anova.mixed_anova`` takes.
+_CORRECTIONS = {"auto": "auto", "always": True, "never": False}
+_SOFTWARE = (
+    "python", "numpy", "pandas", "scipy", "statsmodels", "scikit-learn", "pingouin", "matplotlib",
+)
+
+
+@dataclass(frozen=True)
+class AnalysisResult:
+    """Every table of one run of :func:`run_analysis`, plus the options that produced them.
+
+    Attributes
+    ----------
+    responses : DataFrame
+        The validated export (all participants, excluded ones included), one row per answer.
+    between : str
+        Name of the between-subject factor (a column of the export; ``"group"`` by default).
+    labels : tuple of str
+        The emotion labels of the forced choice, in report order; chance is ``1/len(labels)``.
+    groups : tuple
+        Levels of the between factor, in report order.
+    participants : DataFrame
+        One row per participant: participant, group, age, gender, score, fence_low,
+        fence_high, excluded (the agreement score against the Tukey fence of their group).
+    fences : dict
+        Group -> the ``outliers.Fence`` used for that group.
+    exclusion_log : DataFrame
+        Who was excluded, their score and fence (``outliers.exclusion_log``).
+    measures : DataFrame
+        Per retained participant x intended emotion: accuracy, valence, arousal, n.
+    anova : dict
+        dv -> ``anova.MixedAnovaResult``.
+    anova_table : DataFrame
+        One row per dv x source with :data:`ANOVA_COLUMNS`.
+    posthoc : DataFrame
+        All post-hoc comparisons of all dvs (``posthoc.posthoc_tests``).
+    confusion : dict
+        Group -> row-normalised confusion matrix (intended x perceived).
+    confusion_counts : dict
+        Group -> confusion matrix of counts.
+    clip_accuracy, test_retest, chance, unbiased_hit_rate : DataFrame
+        The descriptive tables of ``measures`` on the retained participants.
+    listwise : dict
+        dv -> tuple of participants left out of that dv's ANOVA for a missing cell mean.
+    options : dict
+        agreement, k, correction, alpha, padjust as run.
+    versions : dict
+        Software name -> version string (see :func:`software_versions`).
+    """
+
+    responses: pd.DataFrame
+    between: str
+    labels: tuple[str, ...]
+    groups: tuple[Any, ...]
+    participants: pd.DataFrame
+    fences: dict[Any, Any]
+    exclusion_log: pd.DataFrame
+    measures: pd.DataFrame
+    anova: dict[str, Any]
+    anova_table: pd.DataFrame
+    posthoc: pd.DataFrame
+    confusion: dict[Any, pd.DataFrame]
+    confusion_counts: dict[Any, pd.DataFrame]
+    clip_accuracy: pd.DataFrame
+    test_retest: pd.DataFrame
+    chance: pd.DataFrame
+    unbiased_hit_rate: pd.DataFrame
+    listwise: dict[str, tuple[Any, ...]]
+    options: dict[str, Any] = field(default_factory=dict)
+    versions: dict[str, str] = field(default_factory=dict)
+
+    @property
+    def n_excluded(self) -> int:
+        return int(self.participants["excluded"].sum())
+
+    @property
+    def retained(self) -> tuple[Any, ...]:
+        kept = self.participants.loc[~self.participants["excluded"], "participant"]
+        return tuple(kept)
+
+
+def software_versions() -> dict[str, str]:
+    """Return the versions of Python and of the libraries the analysis ran on."""
+    versions = {"python": platform.python_version()}
+    for name in _SOFTWARE[1:]:
+        try:
+            versions[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:  # matplotlib is only needed for figures
+            versions[name] = "not installed"
+    return versions
+
+
+def run_analysis(
+    responses: pd.DataFrame | str,
+    *,
+    between: str = "group",
+    labels: list[str] | tuple[str, ...] | None = None,
+    agreement: str = "loo-kappa",
+    k: float = 1.5,
+    correction: str = "auto",
+    alpha: float = 0.05,
+) -> AnalysisResult:
+    """Run the paper's whole analysis on a tidy response export.
+
+    Parameters
+    ----------
+    responses : DataFrame or path
+        The platform's tidy export, one row per answer (see ``io.load_responses``).
+    between : str
+        Column holding the between-subject factor; constant within each participant.
+    labels : sequence of str, optional
+        Emotion labels of the forced choice in report order. Default: the intended and
+        chosen emotions found in the export, sorted.
+    agreement : str
+        Agreement method passed to ``agreement.participant_agreement``.
+    k : float
+        Tukey fence multiplier, > 0.
+    correction : {"auto", "always", "never"}
+        Greenhouse-Geisser correction: when Mauchly's test rejects sphericity at ``alpha``,
+        always, or never (passed to ``anova.mixed_anova``).
+    alpha : float
+        Level of Mauchly's test, in (0, 1).
+
+    Returns
+    -------
+    AnalysisResult
+    """
+    _check_options(k=k, correction=correction, alpha=alpha)
+    data = _io.load_responses(responses)
+    data = _with_between(data, between=between)
+    labels = _check_labels(data, labels=labels)
+    groups = tuple(pd.unique(data.drop_duplicates(SUBJECT).sort_values("group")["group"]))
+
+    scores = _agreement.participant_agreement(data, method=agreement, group_col="group")
+    filtered = _outliers.tukey_filter(scores, score_col="score", group_col="group", k=k)
+    fences = {
+        g: _outliers.tukey_fences(filtered.loc[filtered["group"] == g, "score"], k=k)
+        for g in groups
+    }
+    log = _outliers.exclusion_log(filtered)
+    participants = _participant_table(data, filtered)
+    kept = data[data[SUBJECT].isin(participants.loc[~participants["excluded"], SUBJECT])]
+    _check_retained(kept, groups=groups)
+
+    measures = _measures.participant_measures(kept, labels=list(labels))
+    intended = [e for e in labels if e in set(kept[WITHIN])]
+    _check_cells(measures, emotions=intended)
+    anovas, listwise, posthocs = {}, {}, []
+    factor_data = measures.rename(columns={"group": between}) if between != "group" else measures
+    for dv in DVS:
+        anovas[dv] = _anova.mixed_anova(
+            factor_data, dv=dv, within=WITHIN, between=between, subject=SUBJECT,
+            correction=_CORRECTIONS[correction], alpha=alpha, nan_policy="listwise",
+        )
+        # The post-hoc tests run on the same complete cases as the ANOVA.
+        listwise[dv] = tuple(anovas[dv].dropped_subjects)
+        complete = factor_data[~factor_data[SUBJECT].isin(listwise[dv])]
+        posthocs.append(
+            _posthoc.posthoc_tests(
+                complete, dv=dv, within=WITHIN, between=between, subject=SUBJECT,
+                padjust="bonf",
+            )
+        )
+    anova_table = pd.concat(
+        [res.table.assign(dv=dv) for dv, res in anovas.items()], ignore_index=True
+    )[list(ANOVA_COLUMNS)]
+
+    confusion = _measures.confusion_matrix(kept, labels=list(labels), normalize=True)
+    counts = _measures.confusion_matrix(kept, labels=list(labels), normalize=False)
+    return AnalysisResult(
+        responses=data,
+        between=between,
+        labels=labels,
+        groups=groups,
+        participants=participants,
+        fences=fences,
+        exclusion_log=log,
+        measures=measures,
+        anova=anovas,
+        anova_table=anova_table,
+        posthoc=pd.concat(posthocs, ignore_index=True),
+        confusion=confusion,
+        confusion_counts=counts,
+        clip_accuracy=_measures.clip_accuracy(kept),
+        test_retest=_measures.test_retest(kept),
+        chance=_measures.accuracy_vs_chance(kept, labels=list(labels)),
+        unbiased_hit_rate=_measures.unbiased_hit_rate(kept, labels=list(labels)),
+        listwise=listwise,
+        options={
+            "agreement": agreement, "k": float(k), "correction": correction,
+            "alpha": float(alpha), "padjust": "bonf",
+        },
+        versions=software_versions(),
+    )
+
+
+def _check_options(*, k: float, correction: str, alpha: float) -> None:
+    if not (isinstance(k, int | float) and np.isfinite(k) and k > 0):
+        raise ValueError(f"`k` must be a positive number, got {k!r}")
+    if correction not in _CORRECTIONS:
+        raise ValueError(
+            f"`correction` must be one of {', '.join(_CORRECTIONS)}, got {correction!r}"
+        )
+    if not (isinstance(alpha, int | float) and 0 < alpha < 1):
+        raise ValueError(f"`alpha` must be in (0, 1), got {alpha!r}")
+
+
+def _with_between(data: pd.DataFrame, *, between: str) -> pd.DataFrame:
+    """Return the export with the between factor copied into ``group``, after checks."""
+    if between not in data.columns:
+        raise ValueError(f"between-subject column {between!r} is not in the export")
+    if between in _NOT_BETWEEN:
+        raise ValueError(f"{between!r} varies within participants; it cannot be the between factor")
+    if data[between].isna().any():
+        who = data.loc[data[between].isna(), SUBJECT].iloc[0]
+        raise ValueError(f"participant {who!r} has no value in the between column {between!r}")
+    levels_per_participant = data.groupby(SUBJECT, sort=False)[between].nunique()
+    if (levels_per_participant > 1).any():
+        who = levels_per_participant[levels_per_participant > 1].index[0]
+        raise ValueError(f"participant {who!r} has more than one value of {between!r}")
+    n_groups = data[between].nunique()
+    if n_groups < 2:
+        raise ValueError(
+            f"the between factor {between!r} has only {n_groups} level; "
+            "a mixed ANOVA needs at least 2 groups"
+        )
+    if between == "group":
+        return data
+    return data.assign(group=data[between])
+
+
+def _check_labels(data: pd.DataFrame, *, labels) -> tuple[str, ...]:
+    found = set(data[WITHIN].dropna()) | set(data["chosen_emotion"].dropna())
+    if labels is None:
+        return tuple(sorted(found, key=str))
+    labels = tuple(labels)
+    if len(set(labels)) != len(labels) or len(labels) < 2:
+        raise ValueError(f"`labels` must hold at least 2 distinct labels, got {labels!r}")
+    unknown = sorted(found - set(labels), key=str)
+    if unknown:
+        raise ValueError(f"the export holds emotions not in `labels`: {unknown}")
+    return labels
+
+
+def _participant_table(data: pd.DataFrame, filtered: pd.DataFrame) -> pd.DataFrame:
+    demographics = data.drop_duplicates(SUBJECT)[[SUBJECT, "age", "gender"]]
+    table = filtered[[SUBJECT, "group", "score", "fence_low", "fence_high", "excluded"]]
+    table = table.merge(demographics, on=SUBJECT, how="left", validate="one_to_one")
+    table["excluded"] = table["excluded"].astype(bool)
+    columns = [SUBJECT, "group", "age", "gender", "score", "fence_low", "fence_high", "excluded"]
+    return table[columns].sort_values(["group", SUBJECT], kind="stable").reset_index(drop=True)
+
+
+def _check_retained(kept: pd.DataFrame, *, groups: tuple) -> None:
+    per_group = kept.drop_duplicates(SUBJECT)["group"].value_counts()
+    for g in groups:
+        if per_group.get(g, 0) < 2:
+            raise ValueError(
+                f"group {g!r} keeps {per_group.get(g, 0)} participant(s) after exclusion; "
+                "the mixed ANOVA needs at least 2 per group"
+            )
+
+
+def _check_cells(measures: pd.DataFrame, *, emotions: list) -> None:
+    """Raise when a retained participant has no responses for some intended emotion."""
+    seen = measures.loc[measures["n"].fillna(0) > 0].groupby(SUBJECT)[WITHIN].agg(set)
+    absent = set(measures[SUBJECT]) - set(seen.index)
+    if absent:
+        who = sorted(absent, key=str)[0]
+        raise ValueError(f"participant {who!r} has no responses (missing cells)")
+    for who, done in seen.items():
+        missing = [e for e in emotions if e not in done]
+        if missing:
+            raise ValueError(
+                f"participant {who!r} has no responses for intended emotion {missing[0]!r} "
+                "(missing cell)"
+            )

@@ -1,0 +1,253 @@
+"""The experimenter's interface: Django admin with actions that call the services."""
+
+from __future__ import annotations
+
+import hashlib
+import io
+
+from django.contrib import admin, messages
+from django.http import HttpRequest, HttpResponse
+from django.shortcuts import get_object_or_404, render
+from django.urls import path, reverse
+from django.utils.html import format_html, format_html_join
+
+from studies.forms import MTurkResultsForm
+from studies.models import Clip, Group, Participant, Report, Response, Study
+from studies.selectors import study_progress, write_responses_csv
+from studies.services import ServiceError
+from studies.services.mturk import mturk_verify_results
+from studies.services.reports import report_request
+from studies.services.studies import group_close, participant_exclude, study_close, study_launch
+
+
+class GroupInline(admin.TabularInline):
+    model = Group
+    extra = 0
+    fields = ("name", "description", "order", "is_open")
+    show_change_link = True
+
+
+class ClipInline(admin.TabularInline):
+    model = Clip
+    extra = 0
+    fields = ("name", "video", "intended_emotion", "source", "representation", "duration_s", "checksum")
+    readonly_fields = ("checksum",)
+
+
+@admin.register(Study)
+class StudyAdmin(admin.ModelAdmin):
+    list_display = ("name", "slug", "status", "platform", "target_per_group", "progress_summary", "links")
+    list_filter = ("status", "platform")
+    prepopulated_fields = {"slug": ("name",)}
+    inlines = [GroupInline]
+    filter_horizontal = ("exclusive_with",)
+    actions = ["launch", "close", "build_report", "export_csv"]
+    readonly_fields = ("progress_table", "participant_link", "launched_at", "closed_at")
+    fieldsets = (
+        (None, {"fields": ("name", "slug", "status", "participant_link", "progress_table")}),
+        ("Design (frozen once live)", {"fields": (
+            "emotion_labels", ("valence_min", "valence_max"), ("valence_low_label", "valence_high_label"),
+            ("arousal_min", "arousal_max"), ("arousal_low_label", "arousal_high_label"),
+            "repetitions", "target_per_group")}),
+        ("Participants", {"fields": ("instructions", "consent_text", "abandon_after_minutes")}),
+        ("Recruitment", {"fields": ("platform", "prolific_completion_code", "exclusive_with")}),
+        ("Dates", {"fields": ("launched_at", "closed_at")}),
+    )
+
+    def get_readonly_fields(self, request, obj=None):
+        fields = list(super().get_readonly_fields(request, obj))
+        if obj is not None and obj.status != Study.Status.DRAFT:
+            fields += list(Study.DESIGN_FIELDS) + ["slug"]
+        return fields
+
+    def get_urls(self):
+        custom = [
+            path("<int:pk>/verify-mturk/", self.admin_site.admin_view(self.verify_mturk_view),
+                 name="studies_study_verify_mturk"),
+            path("<int:pk>/export/", self.admin_site.admin_view(self.export_view),
+                 name="studies_study_export"),
+        ]
+        return custom + super().get_urls()
+
+    @admin.display(description="progress")
+    def progress_summary(self, obj: Study) -> str:
+        rows = study_progress(study=obj)
+        return " | ".join(f"{r['group']}: {r['completed']}/{r['target']}" for r in rows)
+
+    @admin.display(description="links")
+    def links(self, obj: Study) -> str:
+        return format_html(
+            '<a href="{}">participant link</a> · <a href="{}">export CSV</a> · <a href="{}">verify MTurk</a>',
+            reverse("studies:landing", args=[obj.slug]),
+            reverse("admin:studies_study_export", args=[obj.pk]),
+            reverse("admin:studies_study_verify_mturk", args=[obj.pk]),
+        )
+
+    @admin.display(description="participant link")
+    def participant_link(self, obj: Study) -> str:
+        if not obj.pk:
+            return "-"
+        url = reverse("studies:landing", args=[obj.slug])
+        return format_html('<a href="{}" target="_blank">{}</a> (preview as a participant)', url, url)
+
+    @admin.display(description="live progress per group")
+    def progress_table(self, obj: Study) -> str:
+        if not obj.pk:
+            return "-"
+        rows = study_progress(study=obj)
+        head = format_html(
+            "<tr>{}</tr>",
+            format_html_join("", "<th>{}</th>", ((h,) for h in (
+                "group", "open", "clips", "started", "active", "completed", "abandoned", "excluded", "target"))),
+        )
+        body = format_html_join(
+            "", "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
+            ((r["group"], "yes" if r["open"] else "closed", r["clips"], r["started"], r["active"],
+              r["completed"], r["abandoned"], r["excluded"], r["target"]) for r in rows),
+        )
+        return format_html("<table>{}{}</table>", head, body)
+
+    @admin.action(description="Launch (go live)")
+    def launch(self, request: HttpRequest, queryset) -> None:
+        for study in queryset:
+            try:
+                study_launch(study=study)
+                self.message_user(request, f"{study} is live.")
+            except ServiceError as exc:
+                self.message_user(request, f"{study}: {exc.message}", level=messages.ERROR)
+
+    @admin.action(description="Close (and build the report)")
+    def close(self, request: HttpRequest, queryset) -> None:
+        for study in queryset:
+            study_close(study=study, trigger="closed by experimenter")
+        self.message_user(request, f"Closed {queryset.count()} study(ies); reports queued.")
+
+    @admin.action(description="Build the report now")
+    def build_report(self, request: HttpRequest, queryset) -> None:
+        for study in queryset:
+            report_request(study=study, trigger="on demand")
+        self.message_user(request, "Report build queued.")
+
+    @admin.action(description="Export responses (CSV)")
+    def export_csv(self, request: HttpRequest, queryset) -> HttpResponse:
+        out = io.StringIO()
+        for i, study in enumerate(queryset):
+            text = io.StringIO()
+            write_responses_csv(text, study=study)
+            value = text.getvalue()
+            out.write(value if i == 0 else value.split("\n", 1)[1])
+        return _csv_download(out.getvalue(), "responses.csv")
+
+    def export_view(self, request: HttpRequest, pk: int) -> HttpResponse:
+        study = get_object_or_404(Study, pk=pk)
+        out = io.StringIO()
+        write_responses_csv(out, study=study)
+        return _csv_download(out.getvalue(), f"{study.slug}-responses.csv")
+
+    def verify_mturk_view(self, request: HttpRequest, pk: int) -> HttpResponse:
+        study = get_object_or_404(Study, pk=pk)
+        form = MTurkResultsForm(request.POST or None, request.FILES or None)
+        if request.method == "POST" and form.is_valid():
+            upload = form.cleaned_data["results_csv"]
+            if upload.size > 20 * 1024 * 1024:
+                form.add_error("results_csv", "The file is larger than 20 MB.")
+            else:
+                try:
+                    text = upload.read().decode("utf-8-sig")
+                    csv_out, verdicts = mturk_verify_results(study=study, csv_text=text)
+                except (UnicodeDecodeError, ValueError) as exc:
+                    form.add_error("results_csv", f"Not a valid MTurk results CSV: {exc}")
+                else:
+                    response = _csv_download(csv_out, f"{study.slug}-approve-reject.csv")
+                    response["X-Kinopsis-Approved"] = str(sum(v.approve for v in verdicts))
+                    response["X-Kinopsis-Rejected"] = str(sum(not v.approve for v in verdicts))
+                    return response
+        context = {**self.admin_site.each_context(request), "study": study, "form": form,
+                   "opts": self.model._meta, "title": f"Verify MTurk codes: {study}"}
+        return render(request, "admin/studies/study/verify_mturk.html", context)
+
+
+def _csv_download(text: str, filename: str) -> HttpResponse:
+    response = HttpResponse(text, content_type="text/csv; charset=utf-8")
+    response["Content-Disposition"] = f'attachment; filename="{filename}"'
+    return response
+
+
+@admin.register(Group)
+class GroupAdmin(admin.ModelAdmin):
+    list_display = ("name", "study", "is_open", "order")
+    list_filter = ("study",)
+    inlines = [ClipInline]
+    actions = ["close_groups"]
+
+    @admin.action(description="Close the group to new participants")
+    def close_groups(self, request: HttpRequest, queryset) -> None:
+        for group in queryset:
+            group_close(group=group)
+        self.message_user(request, f"Closed {queryset.count()} group(s).")
+
+
+@admin.register(Clip)
+class ClipAdmin(admin.ModelAdmin):
+    list_display = ("name", "group", "intended_emotion", "source", "representation", "duration_s", "ready")
+    list_filter = ("group__study", "source", "representation", "intended_emotion")
+    readonly_fields = ("checksum",)
+
+    @admin.display(boolean=True)
+    def ready(self, obj: Clip) -> bool:
+        return obj.is_ready
+
+    def save_model(self, request, obj: Clip, form, change) -> None:
+        if obj.video and "video" in form.changed_data:
+            digest = hashlib.sha256()
+            for chunk in obj.video.chunks():
+                digest.update(chunk)
+            obj.checksum = digest.hexdigest()
+        super().save_model(request, obj, form, change)
+
+
+@admin.register(Participant)
+class ParticipantAdmin(admin.ModelAdmin):
+    list_display = ("__str__", "study", "group", "status", "age", "gender", "started_at", "completed_at")
+    list_filter = ("study", "group", "status")
+    search_fields = ("worker_id", "prolific_pid", "assignment_id")
+    readonly_fields = ("token", "seed", "started_at", "last_activity_at", "completed_at", "user_agent")
+    actions = ["exclude_participants"]
+
+    @admin.action(description="Exclude from the analysis (kept, never deleted)")
+    def exclude_participants(self, request: HttpRequest, queryset) -> None:
+        for p in queryset:
+            participant_exclude(participant=p, reason="excluded by the experimenter")
+        self.message_user(request, f"Excluded {queryset.count()} participant(s).")
+
+
+@admin.register(Response)
+class ResponseAdmin(admin.ModelAdmin):
+    list_display = ("participant", "clip", "position", "repetition", "chosen_emotion", "valence",
+                    "arousal", "too_fast", "answered_at")
+    list_filter = ("participant__study", "too_fast")
+
+    def has_add_permission(self, request) -> bool:
+        return False
+
+    def has_change_permission(self, request, obj=None) -> bool:
+        return False
+
+
+@admin.register(Report)
+class ReportAdmin(admin.ModelAdmin):
+    list_display = ("study", "status", "trigger", "n_participants", "created_at", "finished_at", "view")
+    list_filter = ("study", "status")
+    readonly_fields = ("study", "status", "trigger", "html", "directory", "error", "n_participants",
+                       "created_at", "finished_at")
+    actions = ["rebuild"]
+
+    @admin.display(description="report")
+    def view(self, obj: Report) -> str:
+        return format_html('<a href="{}">open</a>', obj.html.url) if obj.html else "-"
+
+    @admin.action(description="Rebuild the report")
+    def rebuild(self, request: HttpRequest, queryset) -> None:
+        for report in queryset:
+            report_request(study=report.study, trigger="rebuilt on demand")
+        self.message_user(request, "Rebuild queued.")

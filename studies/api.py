@@ -1,0 +1,161 @@
+"""The participant JSON API (a contract: the pages, the tests and the crowd simulator use it).
+
+Authentication is the participant's unguessable token in the path, never a cookie, so the
+endpoints carry no ambient authority and are exempt from CSRF.
+"""
+
+from __future__ import annotations
+
+import json
+
+from django.conf import settings
+from django.http import HttpRequest, JsonResponse
+from django.views.decorators.csrf import csrf_exempt
+from django.views.decorators.http import require_GET, require_POST
+
+from studies.models import Participant, Study, Trial
+from studies.openapi import openapi_schema
+from studies.services import ServiceError
+from studies.services.participants import (
+    PlatformIds,
+    hash_ip,
+    participant_completion_code,
+    participant_enrol,
+    participant_next_trial,
+)
+from studies.services.responses import response_as_dict, response_submit
+
+__all__ = ["enrol", "next_trial", "submit", "schema"]
+
+_ID_FIELDS = {
+    "workerId": "worker_id", "assignmentId": "assignment_id", "hitId": "hit_id",
+    "turkSubmitTo": "turk_submit_to", "PROLIFIC_PID": "prolific_pid",
+    "STUDY_ID": "prolific_study_id", "SESSION_ID": "prolific_session_id",
+}
+
+
+def _error(message: str, status: int = 400, code: str = "invalid") -> JsonResponse:
+    return JsonResponse({"error": message, "code": code}, status=status)
+
+
+def _json_body(request: HttpRequest) -> dict:
+    try:
+        data = json.loads(request.body or b"null")
+    except (ValueError, UnicodeDecodeError):
+        raise ServiceError("The body must be valid JSON.", code="bad_json") from None
+    if not isinstance(data, dict):
+        raise ServiceError("The body must be a JSON object.", code="bad_body")
+    return data
+
+
+def _platform_ids(data: dict) -> PlatformIds:
+    values = {}
+    for key, attr in _ID_FIELDS.items():
+        value = data.get(key, "")
+        if value is None:
+            value = ""
+        if not isinstance(value, str) or len(value) > 128 or any(ord(c) < 32 for c in value):
+            raise ServiceError(f"`{key}` must be a string of at most 128 characters.", code="bad_id")
+        values[attr] = value.strip()
+    if values["assignment_id"] == "ASSIGNMENT_ID_NOT_AVAILABLE":
+        raise ServiceError("This is an MTurk preview: accept the HIT to start.", code="preview")
+    return PlatformIds(**values)
+
+
+def client_ip(request: HttpRequest) -> str:
+    return request.META.get("REMOTE_ADDR", "")
+
+
+def trial_payload(trial: Trial, *, request: HttpRequest | None = None) -> dict:
+    clip = trial.clip
+    total = Trial.objects.filter(participant_id=trial.participant_id).count()
+    upcoming = (
+        Trial.objects.filter(participant_id=trial.participant_id, position__gt=trial.position)
+        .order_by("position").select_related("clip")[:2]
+    )
+    return {
+        "id": trial.pk,
+        "clip_url": clip.video.url,
+        "poster_url": clip.poster.url if clip.poster else None,
+        "position": trial.position,
+        "total": total,
+        "repetition": trial.repetition,
+        "duration_s": clip.duration_s,
+        "preload": [t.clip.video.url for t in upcoming],
+    }
+
+
+def done_payload(participant: Participant) -> dict:
+    study = participant.study
+    payload = {"done": True, "completion_code": participant_completion_code(participant)}
+    if participant.prolific_pid and study.prolific_completion_code:
+        payload["redirect_url"] = (
+            "https://app.prolific.com/submissions/complete?cc=" + study.prolific_completion_code
+        )
+    if participant.assignment_id and participant.turk_submit_to:
+        payload["mturk_submit_url"] = participant.turk_submit_to.rstrip("/") + "/mturk/externalSubmit"
+        payload["assignment_id"] = participant.assignment_id
+    return payload
+
+
+@csrf_exempt
+@require_POST
+def enrol(request: HttpRequest, slug: str) -> JsonResponse:
+    study = Study.objects.filter(slug=slug).first()
+    if study is None:
+        return _error("No such study.", 404, "not_found")
+    try:
+        data = _json_body(request)
+        participant, created = participant_enrol(
+            study=study, platform_ids=_platform_ids(data), consent=data.get("consent"),
+            age=data.get("age"), gender=data.get("gender") if isinstance(data.get("gender"), str) else "",
+            user_agent=request.META.get("HTTP_USER_AGENT", ""),
+            ip_hash=hash_ip(client_ip(request), secret=settings.SECRET_KEY),
+            max_per_ip=getattr(settings, "KINOPSIS_MAX_ENROL_PER_IP", None),
+        )
+    except ServiceError as exc:
+        return _error(exc.message, exc.status, exc.code)
+    n_trials = participant.trials.count()
+    return JsonResponse(
+        {"token": participant.token, "group": participant.group.name, "n_trials": n_trials},
+        status=201 if created else 200,
+    )
+
+
+def _participant(token: str) -> Participant | None:
+    if len(token) > 64:
+        return None
+    return Participant.objects.select_related("study", "group").filter(token=token).first()
+
+
+@require_GET
+def next_trial(request: HttpRequest, token: str) -> JsonResponse:
+    participant = _participant(token)
+    if participant is None:
+        return _error("No such participant.", 404, "not_found")
+    if participant.status == Participant.Status.EXCLUDED:
+        return _error("This session has ended.", 409, "not_active")
+    trial = participant_next_trial(participant=participant)
+    if trial is None:
+        participant.refresh_from_db()
+        return JsonResponse(done_payload(participant))
+    return JsonResponse({"trial": trial_payload(trial, request=request)})
+
+
+@csrf_exempt
+@require_POST
+def submit(request: HttpRequest, token: str, trial_id: int) -> JsonResponse:
+    participant = _participant(token)
+    if participant is None or trial_id > 2**62:
+        return _error("No such participant or trial.", 404, "not_found")
+    try:
+        data = _json_body(request)
+        response, created = response_submit(participant=participant, trial_id=trial_id, data=data)
+    except ServiceError as exc:
+        return _error(exc.message, exc.status, exc.code)
+    return JsonResponse(response_as_dict(response), status=201 if created else 200)
+
+
+@require_GET
+def schema(request: HttpRequest) -> JsonResponse:
+    return JsonResponse(openapi_schema())

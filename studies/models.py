@@ -1,0 +1,314 @@
+"""Data and invariants of a between-subject perceptual study.
+
+Rules that must hold whoever writes (admin, services, a shell) are database constraints
+or ``clean()``; the decisions themselves (assignment, schedule, codes) are pure functions
+in their own modules, called by ``studies.services``.
+"""
+
+from __future__ import annotations
+
+import secrets
+from datetime import timedelta
+
+from django.core.exceptions import ValidationError
+from django.core.validators import MaxValueValidator, MinValueValidator
+from django.db import models
+from django.db.models import Q
+from django.utils import timezone
+
+DEFAULT_EMOTIONS = ["happiness", "neutral", "relaxedness", "sadness", "stress"]
+
+
+def default_emotions() -> list[str]:
+    return list(DEFAULT_EMOTIONS)
+
+
+def new_secret() -> str:
+    return secrets.token_urlsafe(32)
+
+
+def new_token() -> str:
+    # 192 bits from the OS CSPRNG: unguessable, URL-safe.
+    return secrets.token_urlsafe(24)
+
+
+class Study(models.Model):
+    class Status(models.TextChoices):
+        DRAFT = "draft", "Draft"
+        LIVE = "live", "Live"
+        CLOSED = "closed", "Closed"
+
+    class Platform(models.TextChoices):
+        MTURK = "mturk", "Amazon Mechanical Turk"
+        PROLIFIC = "prolific", "Prolific"
+        NONE = "none", "Direct link"
+
+    # Fields that define the design; they cannot change once participants may see it.
+    DESIGN_FIELDS = (
+        "emotion_labels", "valence_min", "valence_max", "valence_low_label",
+        "valence_high_label", "arousal_min", "arousal_max", "arousal_low_label",
+        "arousal_high_label", "repetitions", "target_per_group",
+    )
+
+    name = models.CharField(max_length=200)
+    slug = models.SlugField(max_length=60, unique=True)
+    status = models.CharField(max_length=10, choices=Status.choices, default=Status.DRAFT)
+    emotion_labels = models.JSONField(
+        default=default_emotions,
+        help_text="Forced-choice labels, in the order participants see them.",
+    )
+    valence_min = models.PositiveSmallIntegerField(default=1)
+    valence_max = models.PositiveSmallIntegerField(default=7)
+    valence_low_label = models.CharField(max_length=60, default="very negative")
+    valence_high_label = models.CharField(max_length=60, default="very positive")
+    arousal_min = models.PositiveSmallIntegerField(default=1)
+    arousal_max = models.PositiveSmallIntegerField(default=7)
+    arousal_low_label = models.CharField(max_length=60, default="very calm")
+    arousal_high_label = models.CharField(max_length=60, default="very excited")
+    repetitions = models.PositiveSmallIntegerField(
+        default=2, validators=[MinValueValidator(1), MaxValueValidator(10)]
+    )
+    target_per_group = models.PositiveIntegerField(default=20)
+    instructions = models.TextField(blank=True)
+    consent_text = models.TextField(blank=True)
+    platform = models.CharField(max_length=10, choices=Platform.choices, default=Platform.NONE)
+    prolific_completion_code = models.CharField(max_length=40, blank=True)
+    code_secret = models.CharField(max_length=80, default=new_secret, editable=False)
+    abandon_after_minutes = models.PositiveIntegerField(
+        default=60, help_text="An active participant idle this long frees their group slot."
+    )
+    exclusive_with = models.ManyToManyField(
+        "self", blank=True, symmetrical=True,
+        help_text="A worker who took part in one of these studies cannot take this one.",
+    )
+    created_at = models.DateTimeField(auto_now_add=True)
+    launched_at = models.DateTimeField(null=True, blank=True)
+    closed_at = models.DateTimeField(null=True, blank=True)
+
+    class Meta:
+        verbose_name_plural = "studies"
+        constraints = [
+            models.CheckConstraint(
+                condition=Q(valence_min__lt=models.F("valence_max")), name="valence_scale_ordered"
+            ),
+            models.CheckConstraint(
+                condition=Q(arousal_min__lt=models.F("arousal_max")), name="arousal_scale_ordered"
+            ),
+        ]
+
+    def __str__(self) -> str:
+        return self.name
+
+    def clean(self) -> None:
+        labels = self.emotion_labels
+        if (not isinstance(labels, list) or len(labels) < 2
+                or not all(isinstance(x, str) and x.strip() for x in labels)
+                or len(set(labels)) != len(labels)):
+            raise ValidationError({"emotion_labels": "Give at least two distinct, non-empty labels."})
+        if self.pk and self.status != self.Status.DRAFT:
+            stored = Study.objects.filter(pk=self.pk).values(*self.DESIGN_FIELDS).first()
+            if stored:
+                changed = [f for f in self.DESIGN_FIELDS if stored[f] != getattr(self, f)]
+                if changed:
+                    raise ValidationError(
+                        f"The design is frozen once the study is live; cannot change {', '.join(changed)}."
+                    )
+
+    @property
+    def abandon_after(self) -> timedelta:
+        return timedelta(minutes=self.abandon_after_minutes)
+
+    @property
+    def is_live(self) -> bool:
+        return self.status == self.Status.LIVE
+
+
+class Group(models.Model):
+    """A between-subject condition (e.g. 'full body' vs 'end-effector trajectories')."""
+
+    study = models.ForeignKey(Study, on_delete=models.CASCADE, related_name="groups")
+    name = models.CharField(max_length=100)
+    description = models.TextField(blank=True)
+    is_open = models.BooleanField(default=True, help_text="Closed groups take no new participants.")
+    order = models.PositiveSmallIntegerField(default=0)
+
+    class Meta:
+        ordering = ["study", "order", "id"]
+        constraints = [models.UniqueConstraint(fields=["study", "name"], name="group_name_unique")]
+
+    def __str__(self) -> str:
+        return f"{self.study.slug} / {self.name}"
+
+
+class Clip(models.Model):
+    class Source(models.TextChoices):
+        MOCAP = "mocap", "MoCap"
+        IK = "ik", "IK reconstruction"
+        RESAMPLED = "resampled", "Re-sampled (LGB)"
+        UPLOAD = "upload", "Uploaded"
+        GENERATED = "generated", "Generated test video"
+
+    class Representation(models.TextChoices):
+        STICK = "stick", "Full-body stick figure"
+        POINTS = "points", "End-effector trajectories"
+        VIDEO = "video", "Video"
+
+    group = models.ForeignKey(Group, on_delete=models.CASCADE, related_name="clips")
+    name = models.CharField(max_length=200)
+    video = models.FileField(upload_to="clips/", blank=True)
+    poster = models.FileField(upload_to="posters/", blank=True)
+    intended_emotion = models.CharField(max_length=60)
+    actor = models.CharField(max_length=60, blank=True)
+    sequence = models.CharField(max_length=200, blank=True)
+    source = models.CharField(max_length=12, choices=Source.choices, default=Source.UPLOAD)
+    representation = models.CharField(
+        max_length=10, choices=Representation.choices, default=Representation.VIDEO
+    )
+    duration_s = models.FloatField(default=0.0)
+    checksum = models.CharField(max_length=64, blank=True, help_text="SHA-256 of the video file.")
+    metadata = models.JSONField(default=dict, blank=True)
+
+    class Meta:
+        ordering = ["group", "id"]
+
+    def __str__(self) -> str:
+        return self.name
+
+    @property
+    def is_ready(self) -> bool:
+        return bool(self.video) and bool(self.checksum)
+
+    def clean(self) -> None:
+        if self.group_id and self.intended_emotion not in self.group.study.emotion_labels:
+            raise ValidationError({"intended_emotion": "Must be one of the study's emotion labels."})
+
+
+class Participant(models.Model):
+    class Status(models.TextChoices):
+        ACTIVE = "active", "Active"
+        COMPLETED = "completed", "Completed"
+        ABANDONED = "abandoned", "Abandoned"
+        EXCLUDED = "excluded", "Excluded"
+
+    study = models.ForeignKey(Study, on_delete=models.CASCADE, related_name="participants")
+    group = models.ForeignKey(Group, on_delete=models.PROTECT, related_name="participants")
+    token = models.CharField(max_length=64, unique=True, default=new_token, editable=False)
+    worker_id = models.CharField(max_length=128, blank=True, db_index=True)
+    assignment_id = models.CharField(max_length=128, blank=True)
+    hit_id = models.CharField(max_length=128, blank=True)
+    turk_submit_to = models.URLField(blank=True)
+    prolific_pid = models.CharField(max_length=128, blank=True, db_index=True)
+    prolific_study_id = models.CharField(max_length=128, blank=True)
+    prolific_session_id = models.CharField(max_length=128, blank=True)
+    consent = models.BooleanField(default=False)
+    age = models.PositiveSmallIntegerField(null=True)
+    gender = models.CharField(max_length=40, blank=True)
+    status = models.CharField(max_length=10, choices=Status.choices, default=Status.ACTIVE)
+    seed = models.BigIntegerField(help_text="Seed of the stored trial plan (reproducible).")
+    user_agent = models.CharField(max_length=400, blank=True)
+    ip_hash = models.CharField(max_length=64, blank=True, db_index=True)
+    started_at = models.DateTimeField(default=timezone.now)
+    last_activity_at = models.DateTimeField(default=timezone.now)
+    completed_at = models.DateTimeField(null=True, blank=True)
+    excluded_reason = models.CharField(max_length=200, blank=True)
+
+    class Meta:
+        ordering = ["study", "id"]
+        constraints = [
+            models.UniqueConstraint(
+                fields=["study", "worker_id"], condition=~Q(worker_id=""),
+                name="one_participant_per_worker",
+            ),
+            models.UniqueConstraint(
+                fields=["study", "prolific_pid"], condition=~Q(prolific_pid=""),
+                name="one_participant_per_prolific_pid",
+            ),
+            models.CheckConstraint(
+                condition=Q(age__isnull=True) | Q(age__gte=18, age__lte=120), name="participant_age_range"
+            ),
+        ]
+
+    def __str__(self) -> str:
+        return self.worker_id or self.prolific_pid or f"participant {self.pk}"
+
+    @property
+    def external_id(self) -> str:
+        return self.worker_id or self.prolific_pid or ""
+
+
+class Trial(models.Model):
+    """One planned presentation of a clip to a participant (the stored trial plan)."""
+
+    participant = models.ForeignKey(Participant, on_delete=models.CASCADE, related_name="trials")
+    clip = models.ForeignKey(Clip, on_delete=models.PROTECT, related_name="trials")
+    position = models.PositiveIntegerField(help_text="1-based order of presentation.")
+    repetition = models.PositiveSmallIntegerField(help_text="1 for the first showing of the clip.")
+    served_at = models.DateTimeField(null=True, blank=True)
+
+    class Meta:
+        ordering = ["participant", "position"]
+        constraints = [
+            models.UniqueConstraint(fields=["participant", "position"], name="trial_position_unique"),
+            models.UniqueConstraint(
+                fields=["participant", "clip", "repetition"], name="trial_clip_repetition_unique"
+            ),
+        ]
+
+    def __str__(self) -> str:
+        return f"{self.participant} #{self.position}"
+
+
+class Response(models.Model):
+    """The answer to one trial; at most one per trial (the database enforces it)."""
+
+    trial = models.OneToOneField(Trial, on_delete=models.CASCADE, related_name="response")
+    participant = models.ForeignKey(Participant, on_delete=models.CASCADE, related_name="responses")
+    clip = models.ForeignKey(Clip, on_delete=models.PROTECT, related_name="responses")
+    repetition = models.PositiveSmallIntegerField()
+    position = models.PositiveIntegerField()
+    chosen_emotion = models.CharField(max_length=60)
+    valence = models.SmallIntegerField()
+    arousal = models.SmallIntegerField()
+    response_ms = models.PositiveIntegerField()
+    watched_to_end = models.BooleanField()
+    too_fast = models.BooleanField(
+        default=False, help_text="Answered sooner after serving than the clip lasts."
+    )
+    served_at = models.DateTimeField(null=True)
+    answered_at = models.DateTimeField(default=timezone.now)
+
+    class Meta:
+        ordering = ["participant", "position"]
+
+    def __str__(self) -> str:
+        return f"{self.participant} #{self.position}: {self.chosen_emotion}"
+
+    @property
+    def correct(self) -> bool:
+        return self.chosen_emotion == self.clip.intended_emotion
+
+
+class Report(models.Model):
+    """The automated statistical report of a study (built by a Celery task)."""
+
+    class Status(models.TextChoices):
+        QUEUED = "queued", "Queued"
+        RUNNING = "running", "Running"
+        DONE = "done", "Done"
+        FAILED = "failed", "Failed"
+
+    study = models.ForeignKey(Study, on_delete=models.CASCADE, related_name="reports")
+    status = models.CharField(max_length=10, choices=Status.choices, default=Status.QUEUED)
+    trigger = models.CharField(max_length=40, default="manual")
+    html = models.FileField(upload_to="reports/", blank=True)
+    directory = models.CharField(max_length=300, blank=True)
+    error = models.TextField(blank=True)
+    n_participants = models.PositiveIntegerField(default=0)
+    created_at = models.DateTimeField(auto_now_add=True)
+    finished_at = models.DateTimeField(null=True, blank=True)
+
+    class Meta:
+        ordering = ["-created_at"]
+
+    def __str__(self) -> str:
+        return f"report {self.pk} of {self.study.slug} ({self.status})"

@@ -1,0 +1,178 @@
+"""Enrolment, progress and completion of participants."""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass
+
+import numpy as np
+from django.db import IntegrityError, transaction
+from django.db.models import Count, Q
+from django.utils import timezone
+
+from studies.assignment import choose_group
+from studies.codes import completion_code
+from studies.models import Participant, Study, Trial
+from studies.schedule import trial_plan
+from studies.services import ServiceError
+
+__all__ = [
+    "PlatformIds", "participant_enrol", "participant_next_trial", "participant_completion_code",
+    "participants_mark_abandoned", "hash_ip",
+]
+
+OCCUPYING = (Participant.Status.ACTIVE, Participant.Status.COMPLETED)
+
+
+@dataclass(frozen=True)
+class PlatformIds:
+    """Identifiers a recruitment platform passes in the study link."""
+
+    worker_id: str = ""
+    assignment_id: str = ""
+    hit_id: str = ""
+    turk_submit_to: str = ""
+    prolific_pid: str = ""
+    prolific_study_id: str = ""
+    prolific_session_id: str = ""
+
+    def lookup(self) -> Q | None:
+        if self.worker_id:
+            return Q(worker_id=self.worker_id)
+        if self.prolific_pid:
+            return Q(prolific_pid=self.prolific_pid)
+        return None
+
+
+def hash_ip(ip: str, *, secret: str) -> str:
+    """Return a keyed hash of an IP address (rate limits without storing the address)."""
+    return hashlib.sha256(f"{secret}:{ip}".encode()).hexdigest()[:32]
+
+
+def participants_mark_abandoned(*, study: Study) -> int:
+    """Mark idle active participants of ``study`` abandoned; return how many."""
+    cutoff = timezone.now() - study.abandon_after
+    return Participant.objects.filter(
+        study=study, status=Participant.Status.ACTIVE, last_activity_at__lt=cutoff
+    ).update(status=Participant.Status.ABANDONED)
+
+
+def _resume(participant: Participant) -> Participant:
+    if participant.status == Participant.Status.ABANDONED:
+        participant.status = Participant.Status.ACTIVE
+    participant.last_activity_at = timezone.now()
+    participant.save(update_fields=["status", "last_activity_at"])
+    return participant
+
+
+@transaction.atomic
+def participant_enrol(
+    *,
+    study: Study,
+    platform_ids: PlatformIds,
+    consent: bool,
+    age: int | None,
+    gender: str,
+    user_agent: str = "",
+    ip_hash: str = "",
+    max_per_ip: int | None = None,
+    rng: np.random.Generator | None = None,
+) -> tuple[Participant, bool]:
+    """Enrol a participant in the emptiest open group, or resume the returning one.
+
+    Returns ``(participant, created)``. The study row is locked for the enrolment so
+    concurrent enrolments are counted one after the other and stay balanced.
+    """
+    rng = rng if rng is not None else np.random.default_rng()
+    study = Study.objects.select_for_update().get(pk=study.pk)
+    lookup = platform_ids.lookup()
+    if lookup is not None:
+        existing = Participant.objects.filter(lookup, study=study).first()
+        if existing is not None:
+            return _resume(existing), False
+        if Participant.objects.filter(lookup, study__in=study.exclusive_with.all()).exists():
+            raise ServiceError(
+                "You have already taken part in a related study, so you cannot take this one. "
+                "Thank you for your interest.",
+                status=403, code="excluded_by_other_study",
+            )
+    if not study.is_live:
+        raise ServiceError("This study is not accepting participants.", status=409, code="not_live")
+    if consent is not True:
+        raise ServiceError("Consent is required to take part.", code="no_consent")
+    if not isinstance(age, int) or isinstance(age, bool) or not 18 <= age <= 120:
+        raise ServiceError("`age` must be a whole number from 18 to 120.", code="bad_age")
+    gender = (gender or "").strip()
+    if not gender or len(gender) > 40:
+        raise ServiceError("`gender` must be given (at most 40 characters).", code="bad_gender")
+    if max_per_ip and ip_hash:
+        if Participant.objects.filter(study=study, ip_hash=ip_hash).count() >= max_per_ip:
+            raise ServiceError("Too many enrolments from this address.", status=429, code="rate_limited")
+
+    participants_mark_abandoned(study=study)
+    groups = list(
+        study.groups.filter(is_open=True).annotate(
+            occupied=Count("participants", filter=Q(participants__status__in=OCCUPYING)),
+            n_clips=Count("clips", distinct=True),
+        )
+    )
+    occupancy = {g.pk: g.occupied for g in groups if g.n_clips and g.occupied < study.target_per_group}
+    if not occupancy:
+        raise ServiceError("This study is full. Thank you for your interest.", status=409, code="full")
+    chosen = choose_group(occupancy, rng=rng)
+    group = next(g for g in groups if g.pk == chosen)
+    seed = int(rng.integers(2**62))
+    try:
+        with transaction.atomic():
+            participant = Participant.objects.create(
+                study=study, group=group, consent=True, age=age, gender=gender, seed=seed,
+                worker_id=platform_ids.worker_id[:128], assignment_id=platform_ids.assignment_id[:128],
+                hit_id=platform_ids.hit_id[:128], turk_submit_to=platform_ids.turk_submit_to[:200],
+                prolific_pid=platform_ids.prolific_pid[:128],
+                prolific_study_id=platform_ids.prolific_study_id[:128],
+                prolific_session_id=platform_ids.prolific_session_id[:128],
+                user_agent=user_agent[:400], ip_hash=ip_hash,
+            )
+    except IntegrityError:
+        # Only reachable on engines without row locks: the same worker enrolled meanwhile.
+        if lookup is None:
+            raise
+        return _resume(Participant.objects.get(lookup, study=study)), False
+    clip_ids = sorted(group.clips.values_list("pk", flat=True))
+    plan = trial_plan(clip_ids, repetitions=study.repetitions, rng=np.random.default_rng(seed))
+    Trial.objects.bulk_create(
+        Trial(participant=participant, clip_id=t.clip_id, position=t.position, repetition=t.repetition)
+        for t in plan
+    )
+    return participant, True
+
+
+def participant_completion_code(participant: Participant) -> str:
+    study = participant.study
+    return completion_code(
+        secret=study.code_secret, study_slug=study.slug, participant_token=participant.token
+    )
+
+
+@transaction.atomic
+def participant_next_trial(*, participant: Participant) -> Trial | None:
+    """Return the next unanswered trial (recording when it was first served), or None when done."""
+    trial = (
+        Trial.objects.select_related("clip")
+        .filter(participant=participant, response__isnull=True)
+        .order_by("position")
+        .first()
+    )
+    now = timezone.now()
+    if trial is not None and trial.served_at is None:
+        Trial.objects.filter(pk=trial.pk, served_at__isnull=True).update(served_at=now)
+        trial.served_at = now
+    if trial is None and participant.status == Participant.Status.ACTIVE:
+        from studies.services.studies import participant_complete
+
+        participant_complete(participant=participant)
+    elif participant.status in (Participant.Status.ACTIVE, Participant.Status.ABANDONED):
+        Participant.objects.filter(pk=participant.pk).update(
+            last_activity_at=now, status=Participant.Status.ACTIVE
+        )
+    return trial

@@ -1,0 +1,61 @@
+"""Building the automated statistical report of a study (runs on a Celery worker)."""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+from django.conf import settings
+from django.db import transaction
+from django.utils import timezone
+
+from studies.models import Participant, Report, Study
+from studies.selectors import responses_frame
+
+__all__ = ["report_request", "report_build"]
+
+logger = logging.getLogger(__name__)
+
+
+def report_request(*, study: Study, trigger: str = "manual") -> Report:
+    """Create a queued report and enqueue its build once the transaction commits."""
+    from studies.tasks import build_report
+
+    report = Report.objects.create(study=study, trigger=trigger)
+    transaction.on_commit(lambda: build_report.delay(report.pk))
+    return report
+
+
+def report_build(*, report: Report) -> Report:
+    """Run the analysis on the study's responses and write the report files."""
+    from analysis.pipeline import run_analysis
+    from analysis.report import write_report
+
+    report.status = Report.Status.RUNNING
+    report.save(update_fields=["status"])
+    study = report.study
+    try:
+        frame = responses_frame(study=study, include_excluded=False)
+        result = run_analysis(frame, between="group", labels=list(study.emotion_labels))
+        rel = Path("reports") / study.slug / f"report-{report.pk}"
+        outdir = Path(settings.MEDIA_ROOT) / rel
+        write_report(result, outdir)
+    except Exception as exc:  # the experimenter sees the reason in the admin
+        report.status = Report.Status.FAILED
+        report.error = f"{type(exc).__name__}: {exc}"
+        report.finished_at = timezone.now()
+        report.save(update_fields=["status", "error", "finished_at"])
+        logger.exception("report %s of %s failed", report.pk, study.slug)
+        return report
+    report.status = Report.Status.DONE
+    report.directory = str(rel)
+    report.html.name = str(rel / "report.html")
+    report.n_participants = frame["participant"].nunique() if len(frame) else 0
+    report.error = ""
+    report.finished_at = timezone.now()
+    report.save()
+    return report
+
+
+def completed_participants(study: Study) -> int:
+    return study.participants.filter(status=Participant.Status.COMPLETED).count()

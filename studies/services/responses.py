@@ -1,0 +1,106 @@
+"""Storing a participant's answer to a trial."""
+
+from __future__ import annotations
+
+from django.db import IntegrityError, transaction
+from django.utils import timezone
+
+from studies.forms import ResponseForm
+from studies.models import Participant, Response, Trial
+from studies.services import ServiceError
+
+__all__ = ["response_submit", "response_as_dict"]
+
+_TYPES = {"emotion": str, "valence": int, "arousal": int, "response_ms": int, "watched_to_end": bool}
+
+
+def _check_types(data: object) -> dict:
+    if not isinstance(data, dict):
+        raise ServiceError("The body must be a JSON object.", code="bad_body")
+    for key, kind in _TYPES.items():
+        if key not in data:
+            raise ServiceError(f"`{key}` is required.", code="missing_field")
+        value = data[key]
+        ok = isinstance(value, kind) and (kind is bool or not isinstance(value, bool))
+        if not ok:
+            raise ServiceError(f"`{key}` must be a JSON {kind.__name__}.", code="bad_type")
+    return data
+
+
+def response_as_dict(response: Response) -> dict:
+    return {
+        "id": response.pk,
+        "trial": response.trial_id,
+        "clip": response.clip_id,
+        "position": response.position,
+        "repetition": response.repetition,
+        "emotion": response.chosen_emotion,
+        "valence": response.valence,
+        "arousal": response.arousal,
+        "response_ms": response.response_ms,
+        "watched_to_end": response.watched_to_end,
+        "too_fast": response.too_fast,
+        "served_at": response.served_at.isoformat() if response.served_at else None,
+        "answered_at": response.answered_at.isoformat(),
+    }
+
+
+def _same_answer(response: Response, data: dict) -> bool:
+    return (response.chosen_emotion, response.valence, response.arousal) == (
+        data["emotion"], data["valence"], data["arousal"],
+    )
+
+
+@transaction.atomic
+def response_submit(*, participant: Participant, trial_id: int, data: object) -> tuple[Response, bool]:
+    """Validate and store the answer to the participant's current trial.
+
+    Returns ``(response, created)``. Submitting the same answer again returns the stored
+    response unchanged; a different answer to an answered trial is refused. The
+    participant row is locked so two tabs submitting at once store one response.
+    """
+    participant = Participant.objects.select_for_update().select_related("study").get(pk=participant.pk)
+    trial = Trial.objects.select_related("clip").filter(participant=participant, pk=trial_id).first()
+    if trial is None:
+        raise ServiceError("No such trial for this participant.", status=404, code="not_found")
+    existing = Response.objects.filter(trial=trial).first()
+    data = _check_types(data)
+    if existing is not None:
+        if _same_answer(existing, data):
+            return existing, False
+        raise ServiceError("This trial was already answered differently.", status=409, code="answered")
+    if participant.status not in (Participant.Status.ACTIVE, Participant.Status.ABANDONED):
+        raise ServiceError(f"This session is {participant.status}.", status=409, code="not_active")
+    form = ResponseForm(data, study=participant.study)
+    if not form.is_valid():
+        field, errors = next(iter(form.errors.items()))
+        raise ServiceError(f"`{field}`: {' '.join(errors)}", code="invalid")
+    if not form.cleaned_data["watched_to_end"]:
+        raise ServiceError("The clip must be watched to the end before answering.", code="not_watched")
+    current = (
+        Trial.objects.filter(participant=participant, response__isnull=True).order_by("position").first()
+    )
+    if current is None or current.pk != trial.pk:
+        raise ServiceError("This is not the current trial.", status=409, code="not_current")
+    if trial.served_at is None:
+        raise ServiceError("This trial has not been served yet.", status=409, code="not_served")
+    now = timezone.now()
+    elapsed = (now - trial.served_at).total_seconds()
+    try:
+        with transaction.atomic():
+            response = Response.objects.create(
+                trial=trial, participant=participant, clip=trial.clip, repetition=trial.repetition,
+                position=trial.position, chosen_emotion=form.cleaned_data["emotion"],
+                valence=form.cleaned_data["valence"], arousal=form.cleaned_data["arousal"],
+                response_ms=form.cleaned_data["response_ms"], watched_to_end=True,
+                too_fast=elapsed < trial.clip.duration_s, served_at=trial.served_at, answered_at=now,
+            )
+    except IntegrityError:
+        existing = Response.objects.get(trial=trial)
+        if _same_answer(existing, data):
+            return existing, False
+        raise ServiceError("This trial was already answered differently.", status=409, code="answered") from None
+    Participant.objects.filter(pk=participant.pk).update(
+        last_activity_at=now, status=Participant.Status.ACTIVE
+    )
+    return response, True

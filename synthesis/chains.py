@@ -1,0 +1,547 @@
+"""The five kinematic chains of the body, their joints' degrees of freedom and limits.
+
+The chains are those of Figure 3 of Carreno-Medrano, Gibet & Marteau (2018): two legs
+(hip to ankle), two arms (clavicle to hand) and the head-torso chain (pelvis to head). The
+degrees of freedom and the limits of every joint are *data*, read from
+``synthesis/data/joint_limits.json``; this module turns them into a :class:`BodyModel`
+for one mapped skeleton.
+
+Joint angles that mean the same on every skeleton
+-------------------------------------------------
+BVH local rotations depend on each rig's arbitrary local axes (the Bandai rig's rest pose
+has every bone along its local X; the CMU and Mixamo rigs are T-poses; the demo actor is a
+T-pose with Y-up bones in the legs), so limits cannot be written on the raw channels. Each
+mapped joint ``j`` gets instead an *anatomical frame* and a *neutral posture*:
+
+- the **body frame** is read from the rest offsets of the pelvis: ``up`` points from the
+  pelvis to the first torso joint, ``left`` from the right to the left hip, and
+  ``fwd = left x up``. Directions below are in this frame.
+- the **anatomical frame** of joint ``j`` has its ``y`` axis along the bone (towards the
+  joint's child, constant in the joint's local coordinates), ``z`` along ``fwd`` made
+  orthogonal to the bone (``right`` for bones along ``fwd``), and ``x = y x z``. It is
+  built once, in the rest pose, as the constant matrix ``A_j`` (local coordinates).
+- the **neutral posture** puts every bone along the direction the data file gives for its
+  role (legs and spine straight, arms sideways -- the T-pose, whose shoulder swing stays far
+  from the 180 degree singularity of swing-twist angles -- feet forward), the anatomical
+  frame rebuilt with the same rule. ``N_j`` is the local rotation of joint ``j`` there.
+
+A posture is then, per joint, the *deviation* ``D_j`` of its anatomical frame from the
+neutral one, relative to its parent: the BVH local rotation is
+``R_j = N_j @ A_j @ D_j @ A_j.T``. ``D_j`` is written in swing-twist angles
+``(x, z, twist)``: ``D = exp([x, 0, z]) @ Ry(twist)``, a swing of the bone by the rotation
+vector ``(x, 0, z)`` after a twist about it. ``x`` and ``z`` are the swing components about
+the frame's ``x`` and ``z`` axes (for a bone hanging down, ``x`` is flexion-extension in the
+sagittal plane and ``z`` abduction-adduction in the frontal plane), ``twist`` is the
+rotation about the bone. A joint's ``dofs`` is the subset it may use (a knee or an elbow
+only ``x``); its limits are a box on them. Limits are written for the left side and
+mirrored for the right (``x`` unchanged, ``z`` and ``twist`` negated), which is exact
+because the frame rule is mirror-symmetric.
+
+The rotation algebra (Rodrigues' formula, the SO(3) left Jacobian, swing-twist
+decomposition) is written here by hand on batched arrays: scipy's ``Rotation`` works on
+flat batches and has no swing-twist decomposition or left Jacobian, and the IK solver
+needs all three inside its inner loop.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from synthesis.skeleton import Skeleton
+
+__all__ = [
+    "CHAINS",
+    "CHAIN_TIPS",
+    "DOF_NAMES",
+    "JointSpec",
+    "BodyModel",
+    "load_joint_limits",
+    "body_model",
+    "rotation_exp",
+    "left_jacobian",
+    "deviation_from_angles",
+    "angles_from_deviation",
+    "deviations_from_local",
+    "local_from_deviations",
+    "joint_angles",
+    "limit_report",
+]
+
+CHAINS = ("torso", "leg_l", "leg_r", "arm_l", "arm_r")
+# The role whose joint position is the last target of each chain.
+CHAIN_TIPS = {"torso": "head", "leg_l": "foot_l", "leg_r": "foot_r",
+              "arm_l": "hand_l", "arm_r": "hand_r"}
+DOF_NAMES = ("x", "z", "twist")
+LIMITS_PATH = Path(__file__).with_name("data") / "joint_limits.json"
+
+# Body-frame coordinates of the direction names used in the data file.
+_DIRECTIONS = {
+    "left": (1.0, 0.0, 0.0), "right": (-1.0, 0.0, 0.0),
+    "up": (0.0, 1.0, 0.0), "down": (0.0, -1.0, 0.0),
+    "fwd": (0.0, 0.0, 1.0), "back": (0.0, 0.0, -1.0),
+}
+_EPS = 1e-12
+
+
+# --------------------------------------------------------------------------- rotations
+def _hat(v: np.ndarray) -> np.ndarray:
+    """Skew matrices of vectors ``v`` (..., 3) -> (..., 3, 3)."""
+    out = np.zeros(v.shape[:-1] + (3, 3))
+    out[..., 0, 1], out[..., 0, 2] = -v[..., 2], v[..., 1]
+    out[..., 1, 0], out[..., 1, 2] = v[..., 2], -v[..., 0]
+    out[..., 2, 0], out[..., 2, 1] = -v[..., 1], v[..., 0]
+    return out
+
+
+def _exp_coefficients(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``sin t / t``, ``(1 - cos t) / t^2`` and ``(t - sin t) / t^3``, stable near 0."""
+    small = theta < 1e-4
+    t = np.where(small, 1.0, theta)
+    t2 = theta * theta
+    a = np.where(small, 1.0 - t2 / 6.0, np.sin(t) / t)
+    b = np.where(small, 0.5 - t2 / 24.0, (1.0 - np.cos(t)) / (t * t))
+    c = np.where(small, 1.0 / 6.0 - t2 / 120.0, (t - np.sin(t)) / (t * t * t))
+    return a, b, c
+
+
+def rotation_exp(v: np.ndarray) -> np.ndarray:
+    """Rotation matrices of rotation vectors (Rodrigues' formula).
+
+    Parameters
+    ----------
+    v : array of shape (..., 3), radians
+        Rotation axis times angle.
+
+    Returns
+    -------
+    array of shape (..., 3, 3)
+
+    Examples
+    --------
+    >>> np.round(rotation_exp(np.array([0.0, 0.0, np.pi / 2])) @ [1.0, 0.0, 0.0], 6)
+    array([0., 1., 0.])
+    """
+    v = np.asarray(v, dtype=np.float64)
+    a, b, _ = _exp_coefficients(np.linalg.norm(v, axis=-1))
+    k = _hat(v)
+    return np.eye(3) + a[..., None, None] * k + b[..., None, None] * (k @ k)
+
+
+def left_jacobian(v: np.ndarray) -> np.ndarray:
+    """Left Jacobian of SO(3): ``exp(v + dv) = exp(J(v) dv) exp(v)`` to first order.
+
+    Parameters
+    ----------
+    v : array of shape (..., 3), radians
+
+    Returns
+    -------
+    array of shape (..., 3, 3)
+    """
+    v = np.asarray(v, dtype=np.float64)
+    _, b, c = _exp_coefficients(np.linalg.norm(v, axis=-1))
+    k = _hat(v)
+    return np.eye(3) + b[..., None, None] * k + c[..., None, None] * (k @ k)
+
+
+def _rot_y(t: np.ndarray) -> np.ndarray:
+    c, s = np.cos(t), np.sin(t)
+    out = np.zeros(np.shape(t) + (3, 3))
+    out[..., 0, 0], out[..., 0, 2], out[..., 1, 1] = c, s, 1.0
+    out[..., 2, 0], out[..., 2, 2] = -s, c
+    return out
+
+
+def deviation_from_angles(angles: np.ndarray, dofs: tuple[str, ...]) -> np.ndarray:
+    """Deviation rotations ``D = exp([x, 0, z]) @ Ry(twist)`` from swing-twist angles.
+
+    Parameters
+    ----------
+    angles : array of shape (..., len(dofs)), radians
+        The joint's angles in the order of ``dofs``; absent dofs are zero.
+    dofs : tuple of str
+        A subset of ``("x", "z", "twist")``.
+
+    Returns
+    -------
+    array of shape (..., 3, 3)
+    """
+    full = _full_angles(angles, dofs)
+    swing = np.stack([full[..., 0], np.zeros_like(full[..., 0]), full[..., 1]], axis=-1)
+    return rotation_exp(swing) @ _rot_y(full[..., 2])
+
+
+def _full_angles(angles: np.ndarray, dofs: tuple[str, ...]) -> np.ndarray:
+    angles = np.asarray(angles, dtype=np.float64)
+    full = np.zeros(angles.shape[:-1] + (3,))
+    for k, name in enumerate(dofs):
+        full[..., DOF_NAMES.index(name)] = angles[..., k]
+    return full
+
+
+def angles_from_deviation(deviation: np.ndarray) -> np.ndarray:
+    """Swing-twist angles ``(x, z, twist)`` of deviation rotations.
+
+    Parameters
+    ----------
+    deviation : array of shape (..., 3, 3)
+
+    Returns
+    -------
+    array of shape (..., 3), radians
+        The swing rotation vector's ``x`` and ``z`` components (its norm is below pi) and
+        the twist about the bone axis ``y``, in ``(-pi, pi]``.
+
+    Notes
+    -----
+    The swing is the shortest rotation taking ``y`` to ``D y``; the twist what is left,
+    ``Ry(twist) = swing.T @ D``. A bone turned exactly backwards (swing of pi) has no
+    unique swing; the axis ``x`` is taken there.
+    """
+    d = np.asarray(deviation, dtype=np.float64)
+    bone = d[..., :, 1]  # D @ e_y
+    # e_y x bone = (bone_z, 0, -bone_x)
+    axis = np.stack([bone[..., 2], np.zeros_like(bone[..., 0]), -bone[..., 0]], axis=-1)
+    sin_swing = np.linalg.norm(axis, axis=-1)
+    swing_angle = np.arctan2(sin_swing, np.clip(bone[..., 1], -1.0, 1.0))
+    unit = np.where(sin_swing[..., None] > _EPS,
+                    axis / np.maximum(sin_swing, _EPS)[..., None], [1.0, 0.0, 0.0])
+    swing = unit * swing_angle[..., None]
+    twist_matrix = np.swapaxes(rotation_exp(swing), -1, -2) @ d
+    twist = np.arctan2(twist_matrix[..., 0, 2], twist_matrix[..., 0, 0])
+    return np.stack([swing[..., 0], swing[..., 2], twist], axis=-1)
+
+
+# --------------------------------------------------------------------------- frames
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.linalg.norm(v)
+
+
+def _frame_rule(bone: np.ndarray) -> np.ndarray:
+    """Anatomical frame (columns x, y, z, body coordinates) of a bone direction."""
+    y = _unit(bone)
+    fwd = np.array(_DIRECTIONS["fwd"])
+    if abs(y @ fwd) > 0.9:  # a bone along fwd (the foot): x is the body's right
+        x = _unit(np.array(_DIRECTIONS["right"]) - (np.array(_DIRECTIONS["right"]) @ y) * y)
+        return np.column_stack([x, y, np.cross(x, y)])
+    z = _unit(fwd - (fwd @ y) * y)
+    return np.column_stack([np.cross(y, z), y, z])
+
+
+def _mirror_direction(name: str) -> str:
+    return {"left": "right", "right": "left"}.get(name, name)
+
+
+# --------------------------------------------------------------------------- data
+def load_joint_limits(path: str | Path | None = None) -> dict:
+    """Read the joint degrees of freedom and limits.
+
+    Parameters
+    ----------
+    path : path-like, optional
+        A JSON file in the format of ``synthesis/data/joint_limits.json`` (the default).
+
+    Returns
+    -------
+    dict
+        ``{"joints": {kind: {"bone": direction, "dofs": {dof: [lo, hi]}}}}``, angles in
+        degrees as written in the file.
+    """
+    path = LIMITS_PATH if path is None else Path(path)
+    with open(path, encoding="utf-8") as fh:
+        data = json.load(fh)
+    _check_limits_data(data, path)
+    return data
+
+
+def _check_limits_data(data: dict, path: Path) -> None:
+    joints = data.get("joints") if isinstance(data, dict) else None
+    if not isinstance(joints, dict) or not joints:
+        raise ValueError(f"{path}: `joints` must be a non-empty object")
+    for kind, spec in joints.items():
+        if spec.get("bone") not in _DIRECTIONS and spec.get("bone") != "parent":
+            raise ValueError(f"{path}: joint {kind!r} has an unknown `bone` {spec.get('bone')!r}")
+        for dof, bounds in spec.get("dofs", {}).items():
+            if dof not in DOF_NAMES:
+                raise ValueError(f"{path}: joint {kind!r} has an unknown dof {dof!r}")
+            if (len(bounds) != 2 or not bounds[0] <= bounds[1]
+                    or max(abs(bounds[0]), abs(bounds[1])) > 180):
+                raise ValueError(f"{path}: joint {kind!r} dof {dof!r} has bad limits {bounds}")
+
+
+# --------------------------------------------------------------------------- model
+@dataclass(frozen=True, eq=False)
+class JointSpec:
+    """One controlled joint of a chain.
+
+    Parameters
+    ----------
+    joint : int
+        Index in the skeleton.
+    role : str
+        The chain-map role (``"knee_l"``); ``kind`` is the data-file entry (``"knee"``).
+    dofs : tuple of str
+        The swing-twist angles the joint may use, a subset of ``("x", "z", "twist")``.
+    lower, upper : arrays of shape (len(dofs),), radians
+        The joint limits, already mirrored for a right-side joint.
+    """
+
+    joint: int
+    role: str
+    kind: str
+    dofs: tuple[str, ...]
+    lower: np.ndarray
+    upper: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class BodyModel:
+    """A mapped skeleton with anatomical frames, neutral posture and chain definitions.
+
+    Parameters
+    ----------
+    skeleton : Skeleton
+    roles : dict of str to int
+        Joint index of each mapped role.
+    axes : array of shape (J, 3, 3)
+        ``A_j``: the anatomical frame of each joint in its local coordinates (identity for
+        unmapped joints).
+    neutral : array of shape (J, 3, 3)
+        ``N_j``: the local rotation of each joint in the neutral posture (identity for
+        unmapped joints, which keep their rest rotation).
+    body_frame : array of shape (3, 3)
+        Columns ``left, up, fwd`` in the pelvis's local coordinates.
+    chains : dict of str to tuple of JointSpec
+        The controlled joints of each of :data:`CHAINS`, root to tip.
+    """
+
+    skeleton: Skeleton
+    roles: dict[str, int]
+    axes: np.ndarray
+    neutral: np.ndarray
+    body_frame: np.ndarray
+    chains: dict[str, tuple[JointSpec, ...]]
+
+    @property
+    def pelvis(self) -> int:
+        return self.roles["pelvis"]
+
+    def local_rotations(self, deviations: np.ndarray) -> np.ndarray:
+        """BVH local rotations ``N A D A^T`` from deviations (..., J, 3, 3)."""
+        return local_from_deviations(self, deviations)
+
+
+def _split_role(role: str) -> tuple[str, str]:
+    """``"knee_l"`` -> ``("knee", "l")``; central roles have side ``""``."""
+    for side in ("l", "r"):
+        if role.endswith("_" + side):
+            return role[:-2], side
+    return role, ""
+
+
+def _rest_positions(skeleton: Skeleton) -> np.ndarray:
+    """Joint positions with every rotation zero, shape (J, 3), file unit."""
+    pos = np.zeros((skeleton.n_joints, 3))
+    for j, parent in enumerate(skeleton.parents):
+        pos[j] = skeleton.offsets[j] + (pos[parent] if parent >= 0 else 0.0)
+    return pos
+
+
+def _bone_vector(skeleton: Skeleton, rest: np.ndarray, j: int, tip: int | None) -> np.ndarray:
+    """Rest vector from joint ``j`` to its child along the chain (or end site, or only child)."""
+    if tip is not None:
+        return rest[tip] - rest[j]
+    site = skeleton.end_sites[j]
+    if site is not None and np.linalg.norm(site) > 0:
+        return np.asarray(site, dtype=np.float64)
+    children = skeleton.children(j)
+    if len(children) == 1:
+        return rest[children[0]] - rest[j]
+    return np.zeros(3)
+
+
+def _kind_spec(data: dict, kind: str, role: str) -> dict:
+    try:
+        return data["joints"][kind]
+    except KeyError:
+        raise KeyError(f"the joint-limits data has no entry {kind!r} for role {role!r}") from None
+
+
+def body_model(skeleton: Skeleton, roles: dict[str, int], chains: dict[str, tuple[int, ...]],
+               *, limits: dict | str | Path | None = None) -> BodyModel:
+    """Build the anatomical frames, neutral posture and chain joints of a mapped skeleton.
+
+    Parameters
+    ----------
+    skeleton : Skeleton
+    roles : dict of str to int
+        Joint index of each role (``"pelvis"``, ``"knee_l"``, ...), from the chain map.
+    chains : dict of str to tuple of int
+        The joints of each of :data:`CHAINS`, root to tip, from the chain map. The
+        controlled joints of a chain are those whose rotation moves its targets: every
+        chain joint before its tip (:data:`CHAIN_TIPS`; ``torso`` starts after the pelvis).
+    limits : dict or path, optional
+        Joint data as returned by :func:`load_joint_limits` (default: the packaged file).
+
+    Returns
+    -------
+    BodyModel
+    """
+    data = load_joint_limits(limits) if not isinstance(limits, dict) else limits
+    missing = [name for name in CHAINS if name not in chains]
+    if missing or "pelvis" not in roles:
+        raise ValueError(f"`chains` lacks {missing or ['pelvis']}")
+    n = skeleton.n_joints
+    rest = _rest_positions(skeleton)
+    pelvis = roles["pelvis"]
+    torso, leg_l, leg_r = chains["torso"], chains["leg_l"], chains["leg_r"]
+    up = _unit(rest[torso[1]] - rest[pelvis])
+    left = rest[leg_l[0]] - rest[leg_r[0]]
+    left = _unit(left - (left @ up) * up)
+    body = np.column_stack([left, up, np.cross(left, up)])
+
+    # the chain child of each chain joint fixes its bone; other roles use their own child
+    tips: dict[int, int] = {}
+    for joints in chains.values():
+        for a, b in zip(joints[:-1], joints[1:], strict=True):
+            tips.setdefault(a, b)
+    toe_of = {roles[f"foot_{s}"]: roles[f"toe_{s}"] for s in "lr"
+              if f"foot_{s}" in roles and f"toe_{s}" in roles}
+    tips.update({a: b for a, b in toe_of.items() if a not in tips})
+
+    role_of = {j: role for role, j in roles.items()}
+    axes = np.tile(np.eye(3), (n, 1, 1))
+    frames = np.tile(np.eye(3), (n, 1, 1))  # neutral anatomical frame, body coordinates
+    axes[pelvis] = body
+    for j in range(n):
+        parent = int(skeleton.parents[j])
+        if j == pelvis or j not in role_of:
+            axes[j] = axes[parent] if parent >= 0 and j != pelvis else axes[j]
+            frames[j] = frames[parent] if parent >= 0 and j != pelvis else frames[j]
+            continue
+        kind, side = _split_role(role_of[j])
+        spec = _kind_spec(data, kind, role_of[j])
+        bone = _bone_vector(skeleton, rest, j, tips.get(j))
+        if spec["bone"] == "parent" or np.linalg.norm(bone) < 1e-6 * max(1.0, np.abs(rest).max()):
+            axes[j], frames[j] = axes[parent], frames[parent]
+            continue
+        axes[j] = body @ _frame_rule(body.T @ bone)
+        direction = _mirror_direction(spec["bone"]) if side == "r" else spec["bone"]
+        frames[j] = _frame_rule(np.array(_DIRECTIONS[direction]))
+
+    # neutral global rotations G0_j = B M_j A_j^T (pelvis at identity), then locals
+    glob = np.tile(np.eye(3), (n, 1, 1))
+    for j in range(n):
+        parent = int(skeleton.parents[j])
+        if j == pelvis or (parent < 0):
+            continue
+        glob[j] = body @ frames[j] @ axes[j].T if j in role_of else glob[parent]
+    neutral = np.tile(np.eye(3), (n, 1, 1))
+    for j in range(n):
+        parent = int(skeleton.parents[j])
+        if parent >= 0 and j != pelvis:
+            neutral[j] = glob[parent].T @ glob[j]
+
+    specs = {name: tuple(_joint_spec(data, role_of, j)
+                         for j in _controlled(chains[name], roles[CHAIN_TIPS[name]], pelvis))
+             for name in CHAINS}
+    return BodyModel(skeleton=skeleton, roles=dict(roles), axes=axes, neutral=neutral,
+                     body_frame=body, chains=specs)
+
+
+def _controlled(joints: tuple[int, ...], tip: int, pelvis: int) -> tuple[int, ...]:
+    """The chain joints that move ``tip``: those before it, the pelvis excluded."""
+    if tip not in joints:
+        raise ValueError(f"chain {joints} does not contain its tip joint {tip}")
+    return tuple(j for j in joints[: joints.index(tip)] if j != pelvis)
+
+
+def _joint_spec(data: dict, role_of: dict[int, str], j: int) -> JointSpec:
+    role = role_of.get(j)
+    if role is None:
+        raise ValueError(f"chain joint {j} has no role in the chain map")
+    kind, side = _split_role(role)
+    spec = _kind_spec(data, kind, role)
+    dofs = tuple(d for d in DOF_NAMES if d in spec.get("dofs", {}))
+    if not dofs:
+        raise ValueError(f"the joint-limits data gives no dofs for chain joint {role!r}")
+    bounds = np.radians([spec["dofs"][d] for d in dofs])
+    lower, upper = bounds[:, 0].copy(), bounds[:, 1].copy()
+    if side == "r":  # mirror: x unchanged, z and twist change sign
+        flip = np.array([d != "x" for d in dofs])
+        lower[flip], upper[flip] = -bounds[flip, 1], -bounds[flip, 0]
+    return JointSpec(joint=j, role=role, kind=kind, dofs=dofs, lower=lower, upper=upper)
+
+
+# --------------------------------------------------------------------------- conversions
+def deviations_from_local(model: BodyModel, rotations: np.ndarray) -> np.ndarray:
+    """Deviations ``D = A^T N^T R A`` of BVH local rotations (..., J, 3, 3)."""
+    a, nt = model.axes, np.swapaxes(model.neutral, -1, -2)
+    return np.swapaxes(a, -1, -2) @ nt @ np.asarray(rotations) @ a
+
+
+def local_from_deviations(model: BodyModel, deviations: np.ndarray) -> np.ndarray:
+    """BVH local rotations ``R = N A D A^T`` of deviations (..., J, 3, 3)."""
+    a = model.axes
+    return model.neutral @ a @ np.asarray(deviations) @ np.swapaxes(a, -1, -2)
+
+
+def joint_angles(model: BodyModel, rotations: np.ndarray) -> dict[str, np.ndarray]:
+    """Swing-twist angles of every controlled joint in a sequence of postures.
+
+    Parameters
+    ----------
+    model : BodyModel
+    rotations : array of shape (F, J, 3, 3)
+        BVH local rotations, e.g. ``local_transforms(motion)[0]``.
+
+    Returns
+    -------
+    dict of role to array of shape (F, 3), radians
+        All three angles ``(x, z, twist)``, whether the joint uses them or not (for a
+        hinge, ``z`` and ``twist`` measure what a recording has off its axis).
+    """
+    dev = deviations_from_local(model, rotations)
+    return {spec.role: angles_from_deviation(dev[:, spec.joint])
+            for chain in model.chains.values() for spec in chain}
+
+
+def limit_report(model: BodyModel, rotations: np.ndarray) -> list[dict]:
+    """How far each controlled joint angle of a recording goes, against its limits.
+
+    Parameters
+    ----------
+    model : BodyModel
+    rotations : array of shape (F, J, 3, 3)
+        BVH local rotations.
+
+    Returns
+    -------
+    list of dict
+        One row per (role, dof): ``role, dof, min_deg, max_deg, lower_deg, upper_deg,
+        outside`` (fraction of frames outside the limits; for a dof the joint does not
+        use, the limits are ``0, 0``).
+    """
+    angles = joint_angles(model, rotations)
+    rows = []
+    for chain in model.chains.values():
+        for spec in chain:
+            for k, dof in enumerate(DOF_NAMES):
+                values = angles[spec.role][:, k]
+                if dof in spec.dofs:
+                    i = spec.dofs.index(dof)
+                    lo, hi = spec.lower[i], spec.upper[i]
+                else:
+                    lo = hi = 0.0
+                rows.append({
+                    "role": spec.role, "dof": dof,
+                    "min_deg": float(np.degrees(values.min())),
+                    "max_deg": float(np.degrees(values.max())),
+                    "lower_deg": float(np.degrees(lo)), "upper_deg": float(np.degrees(hi)),
+                    "outside": float(np.mean((values < lo - 1e-9) | (values > hi + 1e-9))),
+                })
+    return rows

@@ -1,0 +1,168 @@
+"""Tests for synthesis/encode.py: WebM writing, read-back, posters, atomic output."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from synthesis.encode import h264_available, probe_video, write_poster, write_video
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _frames(n: int, width: int = 160, height: int = 120):
+    """A white square moving over a grey ramp: real content, cheap to encode."""
+    ramp = np.tile(np.linspace(40, 200, width, dtype=np.uint8), (height, 1))
+    for k in range(n):
+        img = np.dstack([ramp, ramp, ramp]).copy()
+        x = 10 + 3 * k % (width - 30)
+        img[40:60, x:x + 20] = 255
+        yield img
+
+
+def test_written_clip_reads_back_with_its_size_rate_and_length(tmp_path):
+    result = write_video(_frames(45), tmp_path / "clip.webm", fps=30.0)
+    info = probe_video(tmp_path / "clip.webm")
+    assert (info.width, info.height, info.n_frames) == (160, 120, 45)
+    assert info.fps == pytest.approx(30.0)
+    assert info.duration_s == pytest.approx(1.5)
+    assert result.info == info
+    assert result.renditions["webm"] == tmp_path / "clip.webm"
+    with open(tmp_path / "clip.webm", "rb") as fh:
+        assert fh.read(4) == b"\x1a\x45\xdf\xa3"  # EBML magic: a Matroska/WebM file
+
+
+def test_decoded_frames_match_what_was_written(tmp_path):
+    frames = list(_frames(10))
+    write_video(iter(frames), tmp_path / "clip.webm")
+    cap = cv2.VideoCapture(str(tmp_path / "clip.webm"))
+    decoded = []
+    while True:
+        ok, img = cap.read()
+        if not ok:
+            break
+        decoded.append(img)
+    cap.release()
+    assert len(decoded) == 10
+    error = np.abs(np.stack(decoded).astype(int) - np.stack(frames).astype(int)).mean()
+    assert error < 4.0  # lossy, but the picture survives
+
+
+def test_codec_is_vp8(tmp_path):
+    write_video(_frames(3), tmp_path / "clip.webm")
+    cap = cv2.VideoCapture(str(tmp_path / "clip.webm"))
+    fourcc = int(cap.get(cv2.CAP_PROP_FOURCC))
+    cap.release()
+    assert fourcc.to_bytes(4, "little").decode().upper() == "VP80"
+
+
+def test_poster_is_the_requested_frame(tmp_path):
+    frames = list(_frames(20))
+    result = write_video(iter(frames), tmp_path / "clip.webm", poster=tmp_path / "clip.png",
+                         poster_index=7)
+    assert result.poster == tmp_path / "clip.png"
+    np.testing.assert_array_equal(cv2.imread(str(tmp_path / "clip.png")), frames[7])
+    write_poster(frames[3], tmp_path / "p.jpg")
+    assert np.abs(cv2.imread(str(tmp_path / "p.jpg")).astype(int) - frames[3]).mean() < 3
+
+
+def test_mp4_rendition_follows_the_encoder_probe(tmp_path):
+    result = write_video(_frames(5), tmp_path / "clip.webm", mp4="auto")
+    if h264_available():
+        assert set(result.renditions) == {"webm", "mp4"}
+        assert probe_video(result.renditions["mp4"]).n_frames == 5
+    else:
+        assert set(result.renditions) == {"webm"}
+        assert not (tmp_path / "clip.mp4").exists()
+        with pytest.raises(OSError, match="H.264"):
+            write_video(_frames(5), tmp_path / "other.webm", mp4=True)
+    no_mp4 = write_video(_frames(5), tmp_path / "plain.webm", mp4=False)
+    assert set(no_mp4.renditions) == {"webm"}
+
+
+def test_failure_midway_leaves_the_old_file_and_no_part_file(tmp_path):
+    final = tmp_path / "clip.webm"
+    write_video(_frames(5), final)
+    before = final.read_bytes()
+
+    def broken():
+        yield from _frames(5)
+        raise RuntimeError("renderer crashed")
+
+    with pytest.raises(RuntimeError, match="crashed"):
+        write_video(broken(), final, poster=tmp_path / "clip.png")
+    assert final.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["clip.webm"]
+
+
+def test_killed_process_never_leaves_a_video_under_the_final_name(tmp_path):
+    script = textwrap.dedent(f"""
+        import sys, time
+        import numpy as np
+        from synthesis.encode import write_video
+        def frames():
+            for k in range(10_000):
+                if k == 10:
+                    print("writing", flush=True)
+                time.sleep(0.01)
+                yield np.full((64, 64, 3), k % 255, np.uint8)
+        write_video(frames(), {str(tmp_path / "clip.webm")!r})
+    """)
+    proc = subprocess.Popen([sys.executable, "-c", script], cwd=ROOT, stdout=subprocess.PIPE,
+                            text=True)
+    try:
+        assert proc.stdout.readline().strip() == "writing"
+        os.kill(proc.pid, signal.SIGKILL)
+    finally:
+        proc.wait(timeout=30)
+    assert proc.returncode == -signal.SIGKILL
+    assert not (tmp_path / "clip.webm").exists()
+    leftovers = [p.name for p in tmp_path.iterdir()]
+    assert all(name.startswith(".clip.") and ".part." in name for name in leftovers)
+
+
+def test_probe_reports_missing_and_non_video_files(tmp_path):
+    with pytest.raises(FileNotFoundError):
+        probe_video(tmp_path / "absent.webm")
+    (tmp_path / "text.webm").write_text("not a video")
+    with pytest.raises(OSError):
+        probe_video(tmp_path / "text.webm")
+
+
+@pytest.mark.parametrize(
+    ("frames", "kwargs", "match"),
+    [
+        (lambda: _frames(2), {"path": "clip.mp4"}, "`path`"),
+        (lambda: _frames(2), {"fps": 0}, "`fps`"),
+        (lambda: _frames(2), {"mp4": "yes"}, "`mp4`"),
+        (lambda: _frames(2), {"poster": "p.gif"}, "`poster`"),
+        (lambda: iter([]), {}, "empty"),
+        (lambda: iter([np.zeros((8, 8, 3), np.float32)]), {}, "uint8"),
+        (lambda: iter([np.zeros((8, 8), np.uint8)]), {}, r"\(H, W, 3\)"),
+        (lambda: iter([np.zeros((9, 8, 3), np.uint8)]), {}, "even"),
+        (lambda: iter([np.zeros((8, 8, 3), np.uint8), np.zeros((8, 10, 3), np.uint8)]), {},
+         "first had"),
+    ],
+)
+def test_bad_input_raises_value_error(tmp_path, frames, kwargs, match):
+    kwargs = dict(kwargs)
+    path = tmp_path / kwargs.pop("path", "clip.webm")
+    if "poster" in kwargs:
+        kwargs["poster"] = tmp_path / kwargs["poster"]
+    with pytest.raises(ValueError, match=match):
+        write_video(frames(), path, **kwargs)
+    assert not path.exists()
+    assert not any(p.name.startswith(".") for p in tmp_path.iterdir())
+
+
+def test_missing_output_folder_is_an_os_error(tmp_path):
+    with pytest.raises(FileNotFoundError, match="folder"):
+        write_video(_frames(2), tmp_path / "nope" / "clip.webm")

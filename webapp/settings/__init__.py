@@ -1,0 +1,1 @@
+"""Settings per environment: base, local (the embedded default), production, test."""

@@ -1,0 +1,24 @@
+"""Test settings: only what makes tests fast and isolated."""
+
+import tempfile
+
+from .base import *  # noqa: F403
+
+PASSWORD_HASHERS = ["django.contrib.auth.hashers.MD5PasswordHasher"]
+MEDIA_ROOT = Path(tempfile.mkdtemp(prefix="kinopsis-media-"))  # noqa: F405
+STORAGES = {  # no manifest needed in tests
+    "default": {"BACKEND": "django.core.files.storage.FileSystemStorage"},
+    "staticfiles": {"BACKEND": "django.contrib.staticfiles.storage.StaticFilesStorage"},
+}
+
+# Tasks run in-process in tests unless a test starts a real worker on the Redis broker.
+CELERY_TASK_ALWAYS_EAGER = True
+
+if DATABASES["default"]["ENGINE"].endswith("sqlite3"):  # noqa: F405
+    # A file, not :memory:, so the live-server concurrency tests exercise WAL and the
+    # busy timeout exactly as the embedded default does.
+    DATABASES["default"]["TEST"] = {  # noqa: F405
+        "NAME": str(Path(tempfile.gettempdir()) / f"kinopsis-test-{os.getpid()}.sqlite3")  # noqa: F405
+    }
+
+STATIC_ROOT = Path(tempfile.mkdtemp(prefix="kinopsis-static-"))  # noqa: F405
