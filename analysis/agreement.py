@@ -240,7 +240,9 @@ def _kappa(a: np.ndarray, b: np.ndarray, n_labels: int) -> float:
     if len(a) == 0:
         return np.nan
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # one category on both sides: NaN
+        # One category on both sides: kappa is 0/0, returned as NaN (replace_undefined_by).
+        warnings.simplefilter("ignore", RuntimeWarning)
+        warnings.simplefilter("ignore", UserWarning)
         return float(cohen_kappa_score(a, b, labels=list(range(n_labels))))
 
 

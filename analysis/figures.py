@@ -46,6 +46,11 @@ _DV_AXIS = {"accuracy": "Mean accuracy", "valence": "Mean valence (1-7)",
             "arousal": "Mean arousal (1-7)"}
 
 
+def _text(value: Any) -> str:
+    """A data string as literal matplotlib text: a '$' would otherwise start mathtext."""
+    return str(value).replace("$", r"\$")
+
+
 def bar_summary(
     measures: pd.DataFrame,
     *,
@@ -136,7 +141,7 @@ def grouped_bars(
         means = np.array([cell["mean"].get(key, np.nan) for key in keys], dtype=float)
         errs = np.array([cell["err"].get(key, np.nan) for key in keys], dtype=float)
         ax.bar(x + offsets[g], means, width * 0.95, yerr=np.nan_to_num(errs), capsize=2,
-               color=_PALETTE[i % len(_PALETTE)], label=str(g), error_kw={"linewidth": 0.8})
+               color=_PALETTE[i % len(_PALETTE)], label=_text(g), error_kw={"linewidth": 0.8})
         for lab, m, e in zip(labels, means, errs, strict=True):
             tops[(lab, g)] = np.nan_to_num(m) + np.nan_to_num(e)
     if chance is not None:
@@ -162,7 +167,7 @@ def grouped_bars(
             stacked[row.level] = y + step * 1.2
             peak = max(peak, y + step * 1.6)
     ax.set_ylim(low, peak)
-    ax.set_xticks(x, [str(lab) for lab in labels])
+    ax.set_xticks(x, [_text(lab) for lab in labels])
     ax.set_ylabel(ylabel)
     ax.spines[["top", "right"]].set_visible(False)
 
@@ -183,7 +188,7 @@ def _bars_figure(result: Any, *, dvs: Sequence[str], error: str) -> Figure:
             chance=1.0 / len(result.labels) if is_accuracy else None,
             ylabel=_DV_AXIS.get(dv, dv), ylim=(0.0, 1.0) if is_accuracy else (0.0, 7.0),
         )
-    axes[0].legend(title=result.between, fontsize=8, title_fontsize=8, frameon=False,
+    axes[0].legend(title=_text(result.between), fontsize=8, title_fontsize=8, frameon=False,
                    loc="upper left", bbox_to_anchor=(1.0, 1.0))
     axes[-1].set_xlabel("Intended emotion")
     return fig
@@ -211,12 +216,12 @@ def confusion_figure(matrix: pd.DataFrame, *, title: str = "") -> Figure:
         if np.isfinite(v):
             ax.text(j, i, f"{100 * v:.0f}", ha="center", va="center", fontsize=8,
                     color="white" if v > 0.6 else "black")
-    ax.set_xticks(range(values.shape[1]), [str(c) for c in matrix.columns], rotation=45,
+    ax.set_xticks(range(values.shape[1]), [_text(c) for c in matrix.columns], rotation=45,
                   ha="right")
-    ax.set_yticks(range(values.shape[0]), [str(r) for r in matrix.index])
+    ax.set_yticks(range(values.shape[0]), [_text(r) for r in matrix.index])
     ax.set_xlabel("Perceived emotion")
     ax.set_ylabel("Intended emotion")
-    ax.set_title(title, fontsize=10)
+    ax.set_title(_text(title), fontsize=10)
     fig.colorbar(image, ax=ax, label="share of responses", shrink=0.8)
     return fig
 

@@ -174,9 +174,11 @@ def test_retest(responses: pd.DataFrame) -> pd.DataFrame:
     """
     ordered = responses.sort_values(["participant", "clip", "repetition"], kind="stable")
     rank = ordered.groupby(["participant", "clip"], observed=True).cumcount()
-    first = ordered[rank == 0].set_index(["participant", "clip"])
-    second = ordered[rank == 1].set_index(["participant", "clip"])
-    pairs = first.join(second, how="inner", lsuffix="_1", rsuffix="_2")
+    first = ordered[rank == 0]
+    second = ordered[rank == 1]
+    pairs = first.merge(second, on=["participant", "clip"], suffixes=("_1", "_2")).set_index(
+        ["participant", "clip"]
+    )
     participants = _groups(responses)
     rows = []
     for participant, p in pairs.groupby(level="participant", sort=True):
@@ -362,7 +364,9 @@ def _groups(responses: pd.DataFrame) -> pd.Series:
 
 def _kappa(a: pd.Series, b: pd.Series) -> float:
     with warnings.catch_warnings():
+        # One category on both sides: kappa is 0/0, returned as NaN (replace_undefined_by).
         warnings.simplefilter("ignore", RuntimeWarning)
+        warnings.simplefilter("ignore", UserWarning)
         value = cohen_kappa_score(a.to_numpy(), b.to_numpy())
     return float(value)
 

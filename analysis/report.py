@@ -7,8 +7,9 @@ writes, into ``outdir``:
   figures (embedded as base64 PNG, so the page has no external reference and reads
   offline), post-hoc tests, confusion matrices, chance and Hu tables, the per-clip table and
   the methods paragraph;
-- ``anova.csv`` (dv x source), ``participants.csv``, ``posthoc.csv``, ``measures.csv``,
-  ``methods.txt``;
+- ``anova.csv`` (dv x source), ``participants.csv``, ``posthoc.csv``, and the full tables
+  behind the page's summaries: ``measures.csv``, ``clips.csv``, ``chance.csv``,
+  ``hit_rate.csv``, ``test_retest.csv``; ``methods.txt``;
 - every figure as PNG and SVG.
 
 Every string that comes from the data (labels, group names, clip names, participant ids)
@@ -35,6 +36,7 @@ from analysis.pipeline import AnalysisResult
 __all__ = ["write_report", "render_html", "format_p", "anova_rows"]
 
 PARTICIPANT_COLUMNS = ("participant", "group", "score", "fence_low", "fence_high", "excluded")
+_P_COLUMNS = ("p", "p_unc", "p_adj", "p_gg")
 _EFFECT_NAMES = {"interaction": "Interaction"}
 _CSS = """
 body{font-family:Georgia,serif;max-width:62rem;margin:2rem auto;padding:0 1rem;color:#111}
@@ -72,7 +74,8 @@ def write_report(
     -------
     dict
         Name -> path of every file written ("report", "anova", "participants", "posthoc",
-        "measures", "methods", and "<figure>.png" / "<figure>.svg" for each figure).
+        "measures", "clips", "chance", "hit_rate", "test_retest", "methods", and
+        "<figure>.png" / "<figure>.svg" for each figure).
     """
     if error not in _figures.ERRORS:
         raise ValueError(f"`error` must be one of {tuple(_figures.ERRORS)}, got {error!r}")
@@ -84,6 +87,10 @@ def write_report(
         "participants": result.participants[list(PARTICIPANT_COLUMNS)],
         "posthoc": result.posthoc,
         "measures": result.measures,
+        "clips": result.clip_accuracy,
+        "chance": result.chance,
+        "hit_rate": result.unbiased_hit_rate,
+        "test_retest": result.test_retest,
     }
     for name, table in tables.items():
         paths[name] = out / f"{name}.csv"
@@ -117,9 +124,13 @@ def _esc(value: Any) -> str:
 
 
 def format_p(p: float) -> str:
-    """p-value as printed in the tables: three decimals, or "< 0.001"."""
-    if p is None or not np.isfinite(p):
+    """p-value as printed in the tables: three decimals, "< 0.001" or "< 0.0001"."""
+    if isinstance(p, str):  # already formatted (Tables 1 and 2)
+        return p
+    if p is None or pd.isna(p):
         return "–"
+    if p < 0.0001:
+        return "< 0.0001"
     return "< 0.001" if p < 0.001 else f"{p:.3f}"
 
 
@@ -133,6 +144,12 @@ def _num(value: Any, digits: int = 2) -> str:
     if isinstance(value, float | np.floating):
         return f"{value:.{digits}f}"
     return str(value)
+
+
+def _num_df(value: Any) -> str:
+    if isinstance(value, str):
+        return value
+    return "–" if value is None or pd.isna(value) else _df(float(value))
 
 
 def _df(value: float) -> str:
@@ -151,7 +168,7 @@ def _table(
     if index:
         frame = frame.reset_index()
     headers = headers or {}
-    formats = formats or {}
+    formats = {**{c: format_p for c in _P_COLUMNS}, "df": _num_df, **(formats or {})}
     head = "".join(f"<th>{_esc(headers.get(c, c))}</th>" for c in frame.columns)
     body = []
     for row in frame.itertuples(index=False):
@@ -256,6 +273,24 @@ def _fence_rows(result: AnalysisResult) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def _group_means(table: pd.DataFrame, keys: list[str], values: list[str]) -> pd.DataFrame:
+    """Mean over participants of each value column, with the participants counted."""
+    grouped = table.groupby(keys, sort=False, observed=True)
+    out = grouped[values].mean()
+    out.insert(0, "participants", grouped["participant"].nunique())
+    return out.reset_index()
+
+
+def _chance_caption(result: AnalysisResult) -> str:
+    methods = set(result.chance.get("method", pd.Series(dtype=str)).astype(str))
+    alternatives = set(result.chance.get("alternative", pd.Series(dtype=str)).astype(str))
+    test = ("one-sample t-test of the participants' accuracies" if methods == {"ttest"}
+            else "exact binomial test of the pooled responses" if methods == {"binomial"}
+            else ", ".join(sorted(methods)))
+    return (f"Accuracy against chance (1/{len(result.labels)}) per emotion and group: {test}, "
+            f"alternative {', '.join(sorted(alternatives))}")
+
+
 def _figure(stem: str, b64: dict[str, str], caption: str) -> str:
     if stem not in b64:
         return ""
@@ -303,7 +338,9 @@ def render_html(
         f"({len(result.groups)} levels: {_esc(', '.join(map(str, result.groups)))}), "
         f"intended emotion within subjects ({len(result.labels)} labels: "
         f"{_esc(', '.join(map(str, result.labels)))}). "
-        f"{result.responses['clip'].nunique()} clips, {len(result.responses)} responses.</p>",
+        f"{result.responses['clip'].nunique()} clips, "
+        f"{result.responses['repetition'].nunique()} presentation(s) of each clip per "
+        f"participant, {len(result.responses)} responses.</p>",
         _table(_sample_rows(result), caption="Participants per group (demographics of the "
                "analysed participants)"),
         "<h3>Exclusions</h3>",
@@ -341,10 +378,16 @@ def render_html(
         parts.append(_table(matrix.rename_axis("intended"), index=True, formats=pct))
     parts += [
         "<h2>6. Accuracy against chance, unbiased hit rate, test-retest</h2>",
-        _table(result.chance, caption="Accuracy against chance per emotion and group"),
-        _table(result.unbiased_hit_rate, caption="Wagner's unbiased hit rate (Hu)"),
-        _table(result.test_retest, caption="Test-retest agreement between the two "
-               "presentations of a clip"),
+        _table(result.chance.drop(columns=["method", "alternative"], errors="ignore"),
+               caption=_chance_caption(result)),
+        _table(_group_means(result.unbiased_hit_rate, ["group", "intended_emotion"],
+                            ["hu", "chance", "hu_minus_chance"]),
+               caption="Wagner's unbiased hit rate (Hu), mean over participants "
+               "(per participant in hit_rate.csv)"),
+        _table(_group_means(result.test_retest, ["group"],
+                            ["identical", "kappa", "valence_r", "arousal_r"]),
+               caption="Test-retest agreement between the two presentations of a clip, mean "
+               "over participants (per participant in test_retest.csv)"),
         "<h2>7. Per-clip accuracy</h2>",
         _table(result.clip_accuracy, caption="Accuracy per clip"),
         "<h2>8. Methods</h2>",

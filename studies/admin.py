@@ -42,7 +42,8 @@ class StudyAdmin(admin.ModelAdmin):
     inlines = [GroupInline]
     filter_horizontal = ("exclusive_with",)
     actions = ["launch", "close", "build_report", "export_csv"]
-    readonly_fields = ("progress_table", "participant_link", "launched_at", "closed_at")
+    # Status changes go through the launch/close actions, which enforce the rules.
+    readonly_fields = ("status", "progress_table", "participant_link", "launched_at", "closed_at")
     fieldsets = (
         (None, {"fields": ("name", "slug", "status", "participant_link", "progress_table")}),
         ("Design (frozen once live)", {"fields": (
@@ -53,6 +54,9 @@ class StudyAdmin(admin.ModelAdmin):
         ("Recruitment", {"fields": ("platform", "prolific_completion_code", "exclusive_with")}),
         ("Dates", {"fields": ("launched_at", "closed_at")}),
     )
+
+    def get_prepopulated_fields(self, request, obj=None):
+        return {} if obj is not None and obj.status != Study.Status.DRAFT else self.prepopulated_fields
 
     def get_readonly_fields(self, request, obj=None):
         fields = list(super().get_readonly_fields(request, obj))

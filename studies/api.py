@@ -7,6 +7,7 @@ endpoints carry no ambient authority and are exempt from CSRF.
 from __future__ import annotations
 
 import json
+import re
 
 from django.conf import settings
 from django.http import HttpRequest, JsonResponse
@@ -27,6 +28,7 @@ from studies.services.responses import response_as_dict, response_submit
 
 __all__ = ["enrol", "next_trial", "submit", "schema"]
 
+_TOKEN = re.compile(r"[A-Za-z0-9_-]+")
 _ID_FIELDS = {
     "workerId": "worker_id", "assignmentId": "assignment_id", "hitId": "hit_id",
     "turkSubmitTo": "turk_submit_to", "PROLIFIC_PID": "prolific_pid",
@@ -123,7 +125,7 @@ def enrol(request: HttpRequest, slug: str) -> JsonResponse:
 
 
 def _participant(token: str) -> Participant | None:
-    if len(token) > 64:
+    if len(token) > 64 or not _TOKEN.fullmatch(token):
         return None
     return Participant.objects.select_related("study", "group").filter(token=token).first()
 

@@ -39,7 +39,9 @@ def _refusal(request: HttpRequest, study: Study | None, error: ServiceError) -> 
                   status=error.status)
 
 
-def _probe_returning(study: Study, platform_ids: PlatformIds) -> tuple[Participant | None, ServiceError | None]:
+def _probe_returning(
+    study: Study, platform_ids: PlatformIds
+) -> tuple[Participant | None, ServiceError | None]:
     """Ask the enrolment service whether this visitor resumes, is refused, or may enrol.
 
     ``participant_enrol`` checks, in this order: a returning worker (resumed, whatever the

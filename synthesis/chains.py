@@ -69,6 +69,7 @@ __all__ = [
     "local_from_deviations",
     "joint_angles",
     "limit_report",
+    "standing_frame",
 ]
 
 CHAINS = ("torso", "leg_l", "leg_r", "arm_l", "arm_r")
@@ -372,7 +373,8 @@ def _kind_spec(data: dict, kind: str, role: str) -> dict:
 
 
 def body_model(skeleton: Skeleton, roles: dict[str, int], chains: dict[str, tuple[int, ...]],
-               *, limits: dict | str | Path | None = None) -> BodyModel:
+               *, limits: dict | str | Path | None = None,
+               reference: np.ndarray | None = None) -> BodyModel:
     """Build the anatomical frames, neutral posture and chain joints of a mapped skeleton.
 
     Parameters
@@ -386,10 +388,23 @@ def body_model(skeleton: Skeleton, roles: dict[str, int], chains: dict[str, tupl
         chain joint before its tip (:data:`CHAIN_TIPS`; ``torso`` starts after the pelvis).
     limits : dict or path, optional
         Joint data as returned by :func:`load_joint_limits` (default: the packaged file).
+    reference : array of shape (J, 3, 3), optional
+        BVH local rotations of a standing posture (legs straight down, arms along the
+        body or sideways, no limb pointing forwards) that fixes the zero of each bone's
+        twist. Default: the rest pose, which must then be such a posture (CMU, Mixamo and
+        the demo actor are; a rig like Bandai's, whose rest pose lays every bone along
+        one axis, needs a frame of a recording, see :func:`standing_frame`).
 
     Returns
     -------
     BodyModel
+
+    Notes
+    -----
+    The twist zero of a bone is where its frame's ``z`` axis, the body's ``fwd`` made
+    orthogonal to the bone, lies in the reference posture. Joints with a left and a right
+    child (the pelvis, the joint carrying the clavicles) take their lateral axis from
+    those children's offsets instead, which needs no reference.
     """
     data = load_joint_limits(limits) if not isinstance(limits, dict) else limits
     missing = [name for name in CHAINS if name not in chains]
@@ -400,36 +415,44 @@ def body_model(skeleton: Skeleton, roles: dict[str, int], chains: dict[str, tupl
     pelvis = roles["pelvis"]
     torso, leg_l, leg_r = chains["torso"], chains["leg_l"], chains["leg_r"]
     up = _unit(rest[torso[1]] - rest[pelvis])
-    left = rest[leg_l[0]] - rest[leg_r[0]]
-    left = _unit(left - (left @ up) * up)
-    body = np.column_stack([left, up, np.cross(left, up)])
+    body = _lateral_frame(rest[leg_l[0]] - rest[leg_r[0]], up)
+    ref = _check_reference(reference, n)
+    ref_global = _global_rotations(skeleton, ref)
+    ref_body = ref_global[pelvis] @ body  # the body frame in the world of the reference
 
     # the chain child of each chain joint fixes its bone; other roles use their own child
     tips: dict[int, int] = {}
     for joints in chains.values():
         for a, b in zip(joints[:-1], joints[1:], strict=True):
             tips.setdefault(a, b)
-    toe_of = {roles[f"foot_{s}"]: roles[f"toe_{s}"] for s in "lr"
-              if f"foot_{s}" in roles and f"toe_{s}" in roles}
-    tips.update({a: b for a, b in toe_of.items() if a not in tips})
+    for s in "lr":
+        if f"foot_{s}" in roles and f"toe_{s}" in roles:
+            tips.setdefault(roles[f"foot_{s}"], roles[f"toe_{s}"])
+    lateral_children = {int(skeleton.parents[chains["arm_l"][0]]):
+                        rest[chains["arm_l"][0]] - rest[chains["arm_r"][0]]}
 
     role_of = {j: role for role, j in roles.items()}
+    scale = max(1.0, float(np.abs(rest).max()))
     axes = np.tile(np.eye(3), (n, 1, 1))
     frames = np.tile(np.eye(3), (n, 1, 1))  # neutral anatomical frame, body coordinates
     axes[pelvis] = body
     for j in range(n):
         parent = int(skeleton.parents[j])
-        if j == pelvis or j not in role_of:
-            axes[j] = axes[parent] if parent >= 0 and j != pelvis else axes[j]
-            frames[j] = frames[parent] if parent >= 0 and j != pelvis else frames[j]
+        if j == pelvis or parent < 0:
             continue
-        kind, side = _split_role(role_of[j])
-        spec = _kind_spec(data, kind, role_of[j])
         bone = _bone_vector(skeleton, rest, j, tips.get(j))
-        if spec["bone"] == "parent" or np.linalg.norm(bone) < 1e-6 * max(1.0, np.abs(rest).max()):
+        spec = _kind_spec(data, _split_role(role_of[j])[0], role_of[j]) if j in role_of else None
+        if spec is None or spec["bone"] == "parent" or np.linalg.norm(bone) < 1e-6 * scale:
+            # unmapped or zero-length: the parent's axes (equal at rest) and direction
             axes[j], frames[j] = axes[parent], frames[parent]
             continue
-        axes[j] = body @ _frame_rule(body.T @ bone)
+        if j in lateral_children:
+            axes[j] = _lateral_frame(lateral_children[j], _unit(bone))
+        else:
+            bone_body = ref_body.T @ ref_global[j] @ bone
+            _check_standing(role_of[j], spec["bone"], bone_body, reference is None)
+            axes[j] = ref_global[j].T @ ref_body @ _frame_rule(bone_body)
+        side = _split_role(role_of[j])[1]
         direction = _mirror_direction(spec["bone"]) if side == "r" else spec["bone"]
         frames[j] = _frame_rule(np.array(_DIRECTIONS[direction]))
 
@@ -437,9 +460,8 @@ def body_model(skeleton: Skeleton, roles: dict[str, int], chains: dict[str, tupl
     glob = np.tile(np.eye(3), (n, 1, 1))
     for j in range(n):
         parent = int(skeleton.parents[j])
-        if j == pelvis or (parent < 0):
-            continue
-        glob[j] = body @ frames[j] @ axes[j].T if j in role_of else glob[parent]
+        if j != pelvis and parent >= 0:
+            glob[j] = body @ frames[j] @ axes[j].T if j in role_of else glob[parent]
     neutral = np.tile(np.eye(3), (n, 1, 1))
     for j in range(n):
         parent = int(skeleton.parents[j])
@@ -451,6 +473,42 @@ def body_model(skeleton: Skeleton, roles: dict[str, int], chains: dict[str, tupl
              for name in CHAINS}
     return BodyModel(skeleton=skeleton, roles=dict(roles), axes=axes, neutral=neutral,
                      body_frame=body, chains=specs)
+
+
+def _lateral_frame(lateral: np.ndarray, bone: np.ndarray) -> np.ndarray:
+    """Frame with ``y`` along ``bone`` and ``x`` along ``lateral`` made orthogonal to it."""
+    x = _unit(lateral - (lateral @ bone) * bone)
+    return np.column_stack([x, bone, np.cross(x, bone)])
+
+
+def _check_reference(reference: np.ndarray | None, n: int) -> np.ndarray:
+    if reference is None:
+        return np.tile(np.eye(3), (n, 1, 1))
+    ref = np.asarray(reference, dtype=np.float64)
+    if ref.shape != (n, 3, 3) or not np.all(np.isfinite(ref)):
+        raise ValueError(f"`reference` must be finite with shape ({n}, 3, 3), got {ref.shape}")
+    return ref
+
+
+def _check_standing(role: str, direction: str, bone_body: np.ndarray, is_rest: bool) -> None:
+    """Refuse a reference whose legs or trunk are far from straight (twist zeros would be off)."""
+    expected = {"down": np.array(_DIRECTIONS["down"]), "up": np.array(_DIRECTIONS["up"])}
+    kind = _split_role(role)[0]
+    if direction in expected and kind in ("hip", "knee", "spine", "chest", "neck"):
+        cosine = float(_unit(bone_body) @ expected[direction])
+        if cosine < 0.5:
+            what = "the skeleton's rest pose" if is_rest else "`reference`"
+            raise ValueError(
+                f"{what} is not a standing posture ({role} points {np.degrees(np.arccos(cosine)):.0f}"
+                f" deg away from {direction!r}); pass `reference=`, e.g. from standing_frame()")
+
+
+def _global_rotations(skeleton: Skeleton, local: np.ndarray) -> np.ndarray:
+    """Global rotations (..., J, 3, 3) from local ones, composed down the hierarchy."""
+    out = np.empty_like(local)
+    for j, parent in enumerate(skeleton.parents):
+        out[..., j, :, :] = local[..., j, :, :] if parent < 0 else out[..., parent, :, :] @ local[..., j, :, :]
+    return out
 
 
 def _controlled(joints: tuple[int, ...], tip: int, pelvis: int) -> tuple[int, ...]:
@@ -502,12 +560,40 @@ def joint_angles(model: BodyModel, rotations: np.ndarray) -> dict[str, np.ndarra
     Returns
     -------
     dict of role to array of shape (F, 3), radians
-        All three angles ``(x, z, twist)``, whether the joint uses them or not (for a
-        hinge, ``z`` and ``twist`` measure what a recording has off its axis).
+        The angles ``(x, z, twist)`` as the IK model sees the posture. A hinge joint
+        (``dofs == ("x",)``) bends its bone by ``x`` only; a recording that bends it in
+        another plane is rewritten exactly as the same bend in the hinge plane, the
+        plane's turn moved into the parent's twist (``exp([x, 0, z]) =
+        Ry(a) Rx(b) Ry(-a)``), so ``z`` is then 0 and ``twist`` what the hinge cannot do
+        (forearm pronation, which moves no joint position).
     """
     dev = deviations_from_local(model, rotations)
-    return {spec.role: angles_from_deviation(dev[:, spec.joint])
-            for chain in model.chains.values() for spec in chain}
+    out: dict[str, np.ndarray] = {}
+    for chain in model.chains.values():
+        previous = None
+        for spec in chain:
+            angles = angles_from_deviation(dev[:, spec.joint])
+            if spec.dofs == ("x",) and previous is not None:
+                bend = np.hypot(angles[:, 0], angles[:, 1])
+                turn = np.arctan2(-angles[:, 1], angles[:, 0])
+                if spec.lower[0] + spec.upper[0] < 0:  # a hinge that bends negatively
+                    bend, turn = -bend, turn + np.pi
+                # an almost straight joint has no bend plane: keep it, and its small
+                # off-plane bend (under 3 degrees) shows in ``z``
+                straight = np.abs(bend) < np.radians(3.0)
+                bend = np.where(straight, angles[:, 0], bend)
+                turn = np.where(straight, 0.0, turn)
+                parent = out[previous.role]
+                parent[:, 2] = _wrap(parent[:, 2] + turn)
+                off_plane = np.where(straight, angles[:, 1], 0.0)
+                angles = np.stack([bend, off_plane, _wrap(angles[:, 2] - turn)], axis=-1)
+            out[spec.role] = angles
+            previous = spec
+    return out
+
+
+def _wrap(angle: np.ndarray) -> np.ndarray:
+    return (angle + np.pi) % (2 * np.pi) - np.pi
 
 
 def limit_report(model: BodyModel, rotations: np.ndarray) -> list[dict]:
@@ -522,21 +608,20 @@ def limit_report(model: BodyModel, rotations: np.ndarray) -> list[dict]:
     Returns
     -------
     list of dict
-        One row per (role, dof): ``role, dof, min_deg, max_deg, lower_deg, upper_deg,
-        outside`` (fraction of frames outside the limits; for a dof the joint does not
-        use, the limits are ``0, 0``).
+        One row per (role, dof the joint uses): ``role, dof, min_deg, max_deg,
+        lower_deg, upper_deg, outside`` (fraction of frames outside the limits). Hinges
+        add a row ``dof="off_plane"`` with the bend a hinge cannot make (the bend of an
+        almost straight joint out of its plane; limits 0, 0).
     """
     angles = joint_angles(model, rotations)
     rows = []
     for chain in model.chains.values():
         for spec in chain:
-            for k, dof in enumerate(DOF_NAMES):
-                values = angles[spec.role][:, k]
-                if dof in spec.dofs:
-                    i = spec.dofs.index(dof)
-                    lo, hi = spec.lower[i], spec.upper[i]
-                else:
-                    lo = hi = 0.0
+            dofs = [(d, spec.lower[i], spec.upper[i]) for i, d in enumerate(spec.dofs)]
+            if spec.dofs == ("x",):
+                dofs.append(("off_plane", 0.0, 0.0))
+            for dof, lo, hi in dofs:
+                values = angles[spec.role][:, DOF_NAMES.index("z" if dof == "off_plane" else dof)]
                 rows.append({
                     "role": spec.role, "dof": dof,
                     "min_deg": float(np.degrees(values.min())),
@@ -545,3 +630,42 @@ def limit_report(model: BodyModel, rotations: np.ndarray) -> list[dict]:
                     "outside": float(np.mean((values < lo - 1e-9) | (values > hi + 1e-9))),
                 })
     return rows
+
+
+def standing_frame(skeleton: Skeleton, roles: dict[str, int], chains: dict[str, tuple[int, ...]],
+                   rotations: np.ndarray) -> int:
+    """The frame of a recording closest to standing upright with the arms hanging.
+
+    Parameters
+    ----------
+    skeleton : Skeleton
+    roles, chains : as for :func:`body_model`
+    rotations : array of shape (F, J, 3, 3)
+        BVH local rotations of the recording.
+
+    Returns
+    -------
+    int
+        The frame minimising the summed ``1 - cos`` between each leg and arm bone and
+        the body's down direction, and each trunk bone and its up direction; use
+        ``rotations[frame]`` as the ``reference`` of :func:`body_model`.
+    """
+    rotations = np.asarray(rotations, dtype=np.float64)
+    if rotations.ndim != 4 or rotations.shape[1:] != (skeleton.n_joints, 3, 3) or not len(rotations):
+        raise ValueError(f"`rotations` must have shape (F>0, {skeleton.n_joints}, 3, 3)")
+    rest = _rest_positions(skeleton)
+    pelvis = roles["pelvis"]
+    up_local = _unit(rest[chains["torso"][1]] - rest[pelvis])
+    glob = _global_rotations(skeleton, rotations)
+    up = glob[:, pelvis] @ up_local
+    cost = np.zeros(len(rotations))
+    for name, sign in (("torso", 1.0), ("leg_l", -1.0), ("leg_r", -1.0),
+                       ("arm_l", -1.0), ("arm_r", -1.0)):
+        joints = chains[name]
+        start = 2 if name.startswith("arm") else 0  # skip the clavicle, which is lateral
+        for a, b in zip(joints[start:-1], joints[start + 1:], strict=True):
+            bone = glob[:, a] @ (rest[b] - rest[a])
+            norm = np.linalg.norm(bone, axis=-1)
+            if norm.min() > 0:
+                cost += 1.0 - sign * np.einsum("fi,fi->f", bone, up) / norm
+    return int(np.argmin(cost))

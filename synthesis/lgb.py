@@ -231,6 +231,7 @@ def _brute_force_query(states: np.ndarray, y: np.ndarray, k: int) -> tuple[np.nd
     """The baseline for the kd-tree: distances to every state, then the k smallest."""
     distances = np.sqrt(np.square(states - y).sum(axis=1))
     nearest = np.argpartition(distances, k - 1)[:k] if k < len(distances) else np.arange(k)
+    nearest = nearest[np.lexsort((nearest, distances[nearest]))]  # as the tree: by distance
     return distances[nearest], nearest
 
 

@@ -103,7 +103,7 @@ def participant_enrol(
     if not isinstance(age, int) or isinstance(age, bool) or not 18 <= age <= 120:
         raise ServiceError("`age` must be a whole number from 18 to 120.", code="bad_age")
     gender = (gender or "").strip()
-    if not gender or len(gender) > 40:
+    if not gender or len(gender) > 40 or not gender.isprintable():
         raise ServiceError("`gender` must be given (at most 40 characters).", code="bad_gender")
     if max_per_ip and ip_hash:
         if Participant.objects.filter(study=study, ip_hash=ip_hash).count() >= max_per_ip:

@@ -5,7 +5,8 @@ The action generators only produce joint angles. Forward kinematics with the roo
 origin gives every joint relative to the pelvis; the root translation is then chosen so
 that the lowest point of the feet touches the floor (``y = 0``) in every frame and, for
 locomotion, the stance foot (the lower one) does not slide: the root moves by minus the
-stance foot's displacement relative to the root. For standing actions the midpoint of the
+stance foot's displacement relative to the root (soft-weighted between the feet and
+lightly low-passed so the root's velocity has no jumps). For standing actions the midpoint of the
 ankles stays at the origin. Vectorised over frames (one FK call, cumulative sums).
 """
 
@@ -13,6 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from synthesis.demo.curves import lowpass
 from synthesis.demo.skeleton import demo_skeleton, joint_index
 from synthesis.kinematics import forward_kinematics
 from synthesis.skeleton import Motion
@@ -21,6 +23,8 @@ __all__ = ["grounded_motion", "foot_contact_heights"]
 
 _ANKLE_HEIGHT = 8.0  # cm: ankle above the sole with the foot flat (rest pose)
 _BALL_HEIGHT = 1.5  # cm: toe joint above the sole
+_ROOT_SMOOTHING = 0.03  # s: Gaussian low-pass of the root height and velocity
+_STANCE_SOFTNESS = 0.5  # cm: height difference over which the stance weight shifts
 
 
 def foot_contact_heights(positions: np.ndarray) -> np.ndarray:
@@ -62,15 +66,20 @@ def grounded_motion(angles: np.ndarray, fps: float, *, locomotion: bool) -> Moti
     relative = forward_kinematics(Motion(skeleton, 1.0 / fps, values))  # root at origin
     heights = foot_contact_heights(relative)
     root = np.zeros((n_frames, 3))
-    root[:, 1] = -heights.min(axis=1)
+    # The lowest point switches between heel, ball and the two feet, which puts kinks in
+    # the root height; a light low-pass removes the spurious jerk they would add to every
+    # joint, at the price of the feet leaving or entering the floor by a few millimetres.
+    root[:, 1] = lowpass(-heights.min(axis=1), _ROOT_SMOOTHING, fps)
     ankles = relative[:, [joint_index("foot_l"), joint_index("foot_r")]]
     if locomotion:
-        stance = np.argmin(heights, axis=1)
-        here = ankles[np.arange(n_frames), stance]
-        before = ankles[np.arange(n_frames - 1), stance[1:]]
-        step = np.zeros((n_frames, 3))
-        step[1:] = here[1:] - before
-        travel = -np.cumsum(step[:, [0, 2]], axis=0)
+        # Soft stance weights (the lower foot carries the body) rather than a hard switch,
+        # for the same reason: the root velocity must not jump at heel strike.
+        weight = np.exp(-(heights - heights.min(axis=1, keepdims=True)) / _STANCE_SOFTNESS)
+        weight /= weight.sum(axis=1, keepdims=True)
+        velocity = np.zeros((n_frames, 2))
+        velocity[1:] = -np.einsum("fk,fkd->fd", weight[1:],
+                                  np.diff(ankles[..., [0, 2]], axis=0))
+        travel = np.cumsum(lowpass(velocity, _ROOT_SMOOTHING, fps), axis=0)
         root[:, [0, 2]] = travel - (travel[0] + travel[-1]) / 2.0  # centred on the origin
     else:
         root[:, [0, 2]] = -ankles.mean(axis=1)[:, [0, 2]]

@@ -5,10 +5,11 @@ The measures are the movement qualities of the emotion literature the demo actor
 clip of the demo skeleton (generated or reconstructed):
 
 - ``hand_speed``: mean speed of the two hands, cm/s (activity, tempo x amplitude);
-- ``hand_jerk``: median norm of the hands' third time derivative, cm/s^3 (the opposite of
+- ``hand_jerk``: mean norm of the hands' third time derivative, cm/s^3 (the opposite of
   smoothness; Hogan & Sternad 2009 discuss jerk-based smoothness measures);
-- ``trunk_inclination``: mean forward angle of the pelvis -> neck segment from vertical,
-  degrees, in the character's sagittal plane (+ = bent forward);
+- ``trunk_inclination``: median forward angle of the pelvis -> neck segment from
+  vertical, degrees, in the character's sagittal plane (+ = bent forward); the median is
+  the habitual posture, not the peak of a gesture such as a bow;
 - ``head_inclination``: the same for the neck -> head segment;
 - ``hand_spread``: mean horizontal distance of the hands from the chest, cm
   (expansiveness).
@@ -69,9 +70,9 @@ def measures_from_positions(positions: np.ndarray, fps: float) -> dict[str, floa
     spread = np.linalg.norm((hands - chest[:, None])[..., [0, 2]], axis=-1)
     return {
         "hand_speed": float(speed.mean()),
-        "hand_jerk": float(np.median(jerk)),
-        "trunk_inclination": float(_forward_angle(neck - pelvis, facing).mean()),
-        "head_inclination": float(_forward_angle(head - neck, facing).mean()),
+        "hand_jerk": float(jerk.mean()),
+        "trunk_inclination": float(np.median(_forward_angle(neck - pelvis, facing))),
+        "head_inclination": float(np.median(_forward_angle(head - neck, facing))),
         "hand_spread": float(spread.mean()),
     }
 

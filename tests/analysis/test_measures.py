@@ -101,10 +101,11 @@ def test_test_retest(export):
     assert tr.loc["p1", "kappa"] == pytest.approx(0.5)
     assert tr.loc["p2", "identical"] == 1.0
     assert np.isnan(tr.loc["p2", "kappa"])  # a single category: undefined
-    first, second = [2, 6, 2], [3, 3, 3]
-    assert np.isnan(tr.loc["p1", "valence_r"]) or tr.loc["p1", "valence_r"] == pytest.approx(
-        stats.pearsonr(first, second).statistic
-    )
+    # valence: first (2, 6, 2), second (3, 3, 3): constant, so no correlation
+    assert np.isnan(tr.loc["p1", "valence_r"])
+    # arousal: first (6, 5, 2), second (6, 6, 2)
+    expected = stats.pearsonr([6, 5, 2], [6, 6, 2]).statistic
+    assert tr.loc["p1", "arousal_r"] == pytest.approx(expected)
 
 
 def test_accuracy_vs_chance(export):

@@ -110,17 +110,17 @@ def test_correction_rule_is_passed_through(study, correction, expected):
     assert res.options["correction"] == correction
 
 
-def test_listwise_deletion_of_a_missing_rating_cell(study):
+def test_listwise_deletion_of_a_missing_rating_cell(study, result):
     data = study.responses.copy()
-    who = data["participant"].iloc[0]
+    who = result.retained[0]  # the agreement score uses the choices only: stays retained
     blank = (data["participant"] == who) & (data["intended_emotion"] == "joy")
     data.loc[blank, "valence"] = np.nan
     res = run_analysis(data, labels=list(LABELS))
-    if who in res.retained:
-        assert res.listwise["valence"] == (who,)
-        assert res.listwise["accuracy"] == ()
-        assert res.anova["valence"].table["df2"].iloc[0] == (
-            res.anova["accuracy"].table["df2"].iloc[0] - 1)
+    assert who in res.retained
+    assert res.listwise["valence"] == (who,)
+    assert res.listwise["accuracy"] == ()
+    assert res.anova["valence"].table["df2"].iloc[0] == (
+        res.anova["accuracy"].table["df2"].iloc[0] - 1)
 
 
 def _drop_cell(frame):

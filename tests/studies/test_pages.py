@@ -68,7 +68,7 @@ def test_landing_without_parameters_offers_consent_and_demographics(client, live
     assert 'name="csrfmiddlewaretoken"' in html
     for name in ("consent", "age", "gender"):
         assert f'name="{name}"' in html
-    assert hidden_inputs(html) == {"csrfmiddlewaretoken": hidden_inputs(html)["csrfmiddlewaretoken"]}
+    assert set(hidden_inputs(html)) == {"csrfmiddlewaretoken"}
 
 
 @pytest.mark.parametrize("params", [MTURK, PROLIFIC], ids=["mturk", "prolific"])
@@ -125,8 +125,9 @@ def test_start_form_enforces_csrf(live_study):
     client = Client(enforce_csrf_checks=True)
     assert client.post(start_url(live_study), {**MTURK, **ANSWERS}).status_code == 403
     assert not Participant.objects.exists()
-    token = hidden_inputs(client.get(landing_url(live_study)).content.decode())["csrfmiddlewaretoken"]
-    response = client.post(start_url(live_study), {**MTURK, **ANSWERS, "csrfmiddlewaretoken": token})
+    html = client.get(landing_url(live_study)).content.decode()
+    form = {**MTURK, **ANSWERS, "csrfmiddlewaretoken": hidden_inputs(html)["csrfmiddlewaretoken"]}
+    response = client.post(start_url(live_study), form)
     assert response.status_code == 302
     assert Participant.objects.filter(worker_id="A1WORKER").count() == 1
 
@@ -140,9 +141,10 @@ def test_start_accepts_post_only(client, live_study):
 @pytest.mark.parametrize("status", [Study.Status.DRAFT, Study.Status.CLOSED])
 def test_study_not_live_shows_a_clear_page(client, live_study, status):
     Study.objects.filter(pk=live_study.pk).update(status=status)
+    preview = {**MTURK, "assignmentId": "ASSIGNMENT_ID_NOT_AVAILABLE"}
     for response in (client.get(landing_url(live_study), MTURK),
                      client.get(landing_url(live_study)),
-                     client.get(landing_url(live_study), {**MTURK, "assignmentId": "ASSIGNMENT_ID_NOT_AVAILABLE"}),
+                     client.get(landing_url(live_study), preview),
                      client.post(start_url(live_study), {**MTURK, **ANSWERS})):
         html = response.content.decode()
         assert response.status_code == 409
@@ -199,7 +201,8 @@ def test_returning_worker_resumes_the_same_session(client, live_study, params):
                  "watched_to_end": True}, content_type="application/json")
     page = client.get(session).content.decode()
     assert "Welcome back" in page and "Continue" in page
-    assert client.get(reverse("api-next", args=[participant.token])).json()["trial"]["position"] == 2
+    body = client.get(reverse("api-next", args=[participant.token])).json()
+    assert body["trial"]["position"] == 2
 
 
 # --- the trial page ------------------------------------------------------------------------

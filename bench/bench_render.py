@@ -1,0 +1,137 @@
+"""Render + encode throughput of stimulus clips, against encoding blank frames.
+
+Prints, for a synthetic 10 s walking figure at 640x480 and 30 fps (no data files needed):
+
+* ``blank``  - encoding the same number of frames of plain background (the baseline: the
+  encoder's own cost);
+* ``stick``, ``points`` - the full ``render_stick`` / ``render_points`` call: resampling from
+  200 fps, drawing, encoding to WebM, reading the file back;
+* the drawing alone for each style, and the codec comparison that chose VP8 over VP9.
+
+Rendering should cost less than the encoder: ``render-only`` frames/s should be well above
+``blank`` frames/s. Run: ``.venv/bin/python bench/bench_render.py [--seconds 10]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from synthesis.camera import Camera  # noqa: E402
+from synthesis.encode import write_video  # noqa: E402
+from synthesis.render import (  # noqa: E402
+    RenderStyle,
+    points_frames,
+    render_points,
+    render_stick,
+    resample_to_video,
+    stick_frames,
+)
+
+PARENTS = np.array([-1, 0, 1, 2, 2, 4, 5, 2, 7, 8, 0, 10, 11, 0, 13, 14])
+EFFECTORS = [3, 6, 9, 5, 8, 12, 15, 0]
+
+
+def walker(n_frames: int, fps: float, speed: float = 0.8) -> np.ndarray:
+    """A Y-up figure in cm walking along +Z, arms and legs swinging at 1 Hz, (F, 16, 3)."""
+    t = np.arange(n_frames) / fps
+    phase = 2 * np.pi * t
+    pos = np.zeros((n_frames, 16, 3))
+    root = np.column_stack([np.zeros_like(t), 0.95 + 0.02 * np.sin(2 * phase), speed * t])
+    pos[:, 0], pos[:, 1], pos[:, 2], pos[:, 3] = (root + [0, h, 0] for h in (0, .25, .55, .72))
+
+    def limb(start, angle, length):
+        return start + length * np.column_stack([0 * t, -np.cos(angle), np.sin(angle)])
+
+    for side, (x, j) in enumerate([(0.18, 4), (-0.18, 7)]):
+        swing = 0.5 * np.sin(phase + np.pi * side)
+        pos[:, j] = pos[:, 2] + [x, -0.02, 0]
+        pos[:, j + 1] = limb(pos[:, j], swing, 0.3)
+        pos[:, j + 2] = limb(pos[:, j + 1], swing + 0.5, 0.27)
+    for side, (x, j) in enumerate([(0.1, 10), (-0.1, 13)]):
+        swing = 0.4 * np.sin(phase + np.pi * (1 - side))
+        pos[:, j] = root + [x, 0, 0]
+        pos[:, j + 1] = limb(pos[:, j], swing, 0.45)
+        pos[:, j + 2] = limb(pos[:, j + 1], swing - 0.2, 0.45)
+    return 100.0 * pos
+
+
+def _timed(fn):
+    start = time.perf_counter()
+    result = fn()
+    return result, time.perf_counter() - start
+
+
+def _codec_row(frames: list[np.ndarray], fourcc: str, path: Path) -> tuple[float, int]:
+    writer = cv2.VideoWriter(str(path), cv2.CAP_FFMPEG, cv2.VideoWriter_fourcc(*fourcc), 30.0,
+                             (frames[0].shape[1], frames[0].shape[0]))
+    start = time.perf_counter()
+    for frame in frames:
+        writer.write(frame)
+    writer.release()
+    return len(frames) / (time.perf_counter() - start), path.stat().st_size
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seconds", type=float, default=10.0, help="clip length (10)")
+    args = parser.parse_args(argv)
+    capture = walker(round(args.seconds * 200), 200.0)  # the demo actor's capture rate
+    video = resample_to_video(capture, fps=200.0)
+    n = len(video)
+    style = RenderStyle()
+    cam = Camera.fit(capture)
+    print(f"clip: {args.seconds:g} s captured at 200 fps -> {n} frames at 30 fps, "
+          f"{style.width}x{style.height}, OpenCV {cv2.__version__}")
+
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        blank = np.empty((style.height, style.width, 3), np.uint8)
+        blank[:] = style.background[::-1]
+        rows = []
+        res, dt = _timed(lambda: write_video((blank.copy() for _ in range(n)), tmp / "b.webm"))
+        blank_fps = n / dt
+        rows.append(("blank (encode only)", blank_fps, (tmp / "b.webm").stat().st_size, res))
+        res, dt = _timed(lambda: render_stick(capture, PARENTS, tmp / "s.webm", fps=200.0,
+                                              head=3, poster=tmp / "s.png"))
+        rows.append(("stick (render+encode)", n / dt, (tmp / "s.webm").stat().st_size, res))
+        res, dt = _timed(lambda: render_points(capture[:, EFFECTORS], tmp / "p.webm",
+                                               fps=200.0, poster=tmp / "p.png"))
+        rows.append(("points (render+encode)", n / dt, (tmp / "p.webm").stat().st_size, res))
+
+        print(f"\n{'task':<26}{'frames/s':>10}{'x blank':>9}{'file kB':>9}  renditions")
+        for name, fps, size, result in rows:
+            kinds = ",".join(result.renditions)
+            print(f"{name:<26}{fps:>10.1f}{fps / blank_fps:>9.2f}{size / 1000:>9.0f}  {kinds}")
+
+        print(f"\n{'drawing only':<26}{'frames/s':>10}{'x blank':>9}")
+        for name, make in (
+            ("stick", lambda s: stick_frames(video, PARENTS, cam, style=s, head=3)),
+            ("points", lambda s: points_frames(video[:, EFFECTORS], cam, fps=30.0, style=s)),
+            ("stick supersample=2", lambda s: stick_frames(video, PARENTS, cam, style=s, head=3)),
+            ("points supersample=2",
+             lambda s: points_frames(video[:, EFFECTORS], cam, fps=30.0, style=s)),
+        ):
+            s = RenderStyle(supersample=2) if "supersample" in name else style
+            _, dt = _timed(lambda make=make, s=s: sum(1 for _ in make(s)))
+            print(f"{name:<26}{n / dt:>10.1f}{n / dt / blank_fps:>9.2f}")
+
+        frames = list(stick_frames(video, PARENTS, cam, style=style, head=3))
+        print(f"\n{'codec (stick frames)':<26}{'frames/s':>10}{'file kB':>9}")
+        for fourcc in ("VP80", "VP90"):
+            fps, size = _codec_row(frames, fourcc, tmp / f"c_{fourcc}.webm")
+            print(f"{fourcc:<26}{fps:>10.1f}{size / 1000:>9.0f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

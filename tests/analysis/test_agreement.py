@@ -1,0 +1,126 @@
+"""Agreement scores on a hand-made group: three perfect raters and one who always says joy."""
+
+from __future__ import annotations
+
+import krippendorff
+import numpy as np
+import pandas as pd
+import pytest
+from statsmodels.stats.inter_rater import fleiss_kappa
+
+from analysis.agreement import METHODS, SCORE_COLUMNS, participant_agreement
+from analysis.simulate import simulate_responses
+
+LABELS = ["anger", "joy", "sadness"]
+CLIPS = ["anger-1", "joy-1", "sadness-1"]
+PROFILE = {"anger": 2, "joy": 6, "sadness": 3}
+
+
+def _group(name: str) -> pd.DataFrame:
+    rows = []
+    for rater in ["r1", "r2", "r3", "r4"]:
+        for clip in CLIPS:
+            for rep in (1, 2):
+                intended = clip.split("-")[0]
+                chosen = "joy" if rater == "r4" else intended
+                valence = PROFILE[intended] + rep - 1
+                if rater == "r4":  # r4 also reverses the valence scale
+                    valence = 8 - valence
+                rows.append(
+                    {
+                        "group": name, "participant": f"{name}-{rater}", "clip": clip,
+                        "repetition": rep, "intended_emotion": intended,
+                        "chosen_emotion": chosen, "valence": float(valence), "arousal": 4.0,
+                    }
+                )
+    return pd.DataFrame(rows)
+
+
+@pytest.fixture()
+def responses() -> pd.DataFrame:
+    return pd.concat([_group("g1"), _group("g2")], ignore_index=True)
+
+
+def _scores(responses, method, **kw):
+    out = participant_agreement(responses, method=method, labels=LABELS, **kw)
+    assert out.columns.tolist() == list(SCORE_COLUMNS)
+    return out.set_index("participant")["score"]
+
+
+def test_loo_kappa_by_hand(responses):
+    s = _scores(responses, "loo-kappa")
+    # r1: the others' modal answer is always the intended emotion (2 votes to 1) -> kappa 1
+    assert s["g1-r1"] == pytest.approx(1.0)
+    # r4 answers joy to all 6 items; reference = intended: po = 2/6, pe = 1 * 2/6 -> kappa 0
+    assert s["g1-r4"] == pytest.approx(0.0)
+    assert s["g2-r4"] == pytest.approx(0.0)
+
+
+def test_pairwise_kappa_by_hand(responses):
+    s = _scores(responses, "pairwise-kappa")
+    assert s["g1-r1"] == pytest.approx(2 / 3)  # kappa 1 with r2 and r3, 0 with r4
+    assert s["g1-r4"] == pytest.approx(0.0)
+
+
+def test_delta_fleiss_leaves_one_out(responses):
+    s = _scores(responses, "delta-fleiss")
+
+    def fleiss(raters):
+        g = _group("g1")
+        g = g[g["participant"].isin([f"g1-{r}" for r in raters])]
+        table = pd.crosstab([g["clip"], g["repetition"]], g["chosen_emotion"])
+        return fleiss_kappa(table.reindex(columns=LABELS, fill_value=0).to_numpy())
+
+    everyone = fleiss(["r1", "r2", "r3", "r4"])
+    assert s["g1-r4"] == pytest.approx(everyone - 1.0)  # without r4 agreement is perfect
+    assert s["g1-r1"] == pytest.approx(everyone - fleiss(["r2", "r3", "r4"]))
+    assert s["g1-r4"] < 0 < s["g1-r1"]
+
+
+def test_delta_alpha_leaves_one_out(responses):
+    s = _scores(responses, "delta-alpha")
+    g = _group("g1")
+    codes = g.assign(code=g["chosen_emotion"].map(LABELS.index)).pivot_table(
+        index="participant", columns=["clip", "repetition"], values="code"
+    )
+    everyone = krippendorff.alpha(
+        reliability_data=codes.to_numpy(), level_of_measurement="nominal", value_domain=[0, 1, 2]
+    )
+    assert s["g1-r4"] == pytest.approx(everyone - 1.0)
+    assert s["g1-r4"] < 0 < s["g1-r1"]
+
+
+def test_loo_correlation_of_ratings(responses):
+    s = _scores(responses, "loo-r", rating="valence")
+    # mean of the others for r1: (2 v + (8 - v)) / 3, linear in v -> r = 1; r4: 8 - v vs v -> -1
+    assert s["g1-r1"] == pytest.approx(1.0)
+    assert s["g1-r4"] == pytest.approx(-1.0)
+
+
+def test_missing_answers_shrink_the_items(responses):
+    partial = responses.drop(index=[0, 1])  # r1 of g1 misses anger-1 (both presentations)
+    out = participant_agreement(partial, labels=LABELS).set_index("participant")
+    assert out.loc["g1-r1", "n_items"] == 4
+    assert out.loc["g1-r2", "n_items"] == 6
+    assert out.loc["g1-r1", "score"] == pytest.approx(1.0)
+
+
+def test_every_method_separates_random_clickers():
+    sim = simulate_responses(
+        n_per_group=15, groups=["a", "b"], labels=LABELS + ["fear"], random_clicker_share=0.2,
+        rng=np.random.default_rng(11),
+    )
+    assert sim.random_clickers
+    for method in METHODS:
+        scores = participant_agreement(sim.responses, method=method)
+        clicker = scores["participant"].isin(sim.random_clickers)
+        assert scores.loc[clicker, "score"].mean() < scores.loc[~clicker, "score"].mean(), method
+
+
+def test_bad_options(responses):
+    with pytest.raises(ValueError, match="method must be one of"):
+        participant_agreement(responses, method="kappa")
+    with pytest.raises(ValueError, match="group_col"):
+        participant_agreement(responses, group_col="team")
+    with pytest.raises(ValueError, match="rating must be"):
+        participant_agreement(responses, method="loo-r", rating="speed")
