@@ -25,7 +25,7 @@ from statsmodels.stats.inter_rater import fleiss_kappa
 
 from analysis.measures import emotion_labels
 
-__all__ = ["METHODS", "SCORE_COLUMNS", "participant_agreement"]
+__all__ = ["METHODS", "SCORE_COLUMNS", "pairwise_cohen_kappa", "participant_agreement"]
 
 #: The methods, in words (for the report's methods paragraph).
 METHODS: dict[str, str] = {
@@ -117,25 +117,29 @@ def participant_agreement(
     rows = []
     for group, members in responses.groupby(group_col, sort=True, observed=True):
         if method == "loo-r":
-            matrix = members.pivot_table(
-                index="participant", columns=["clip", "repetition"], values=rating, aggfunc="first"
-            )
-            scores = _loo_correlation(matrix.to_numpy(dtype=float))
+            participants, ratings = _item_matrix(members, members[rating].to_numpy(dtype=float))
+            scores = _loo_correlation(ratings)
         else:
-            codes = members.assign(
-                code=pd.Categorical(members["chosen_emotion"], categories=labels).codes
-            )
-            matrix = codes.pivot_table(
-                index="participant", columns=["clip", "repetition"], values="code", aggfunc="first"
-            )
-            answers = matrix.to_numpy(dtype=float)  # NaN where not answered
+            codes = pd.Categorical(members["chosen_emotion"], categories=labels).codes
+            participants, answers = _item_matrix(members, codes.astype(float))
             scores = _SCORERS[method](answers, len(labels))
-        for participant, (score, n_items) in zip(matrix.index, scores, strict=True):
+        for participant, (score, n_items) in zip(participants, scores, strict=True):
             rows.append((participant, group, score, n_items))
     out = pd.DataFrame(rows, columns=list(SCORE_COLUMNS))
     out["score"] = out["score"].astype(float)
     out["n_items"] = out["n_items"].astype(np.int64)
     return out
+
+
+def _item_matrix(members: pd.DataFrame, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(participants, array of shape (n_participants, n_items)) of ``values``, NaN where a
+    participant did not answer an item; an item is a (clip, repetition) pair."""
+    who, participants = pd.factorize(members["participant"], sort=True)
+    items = pd.MultiIndex.from_arrays([members["clip"], members["repetition"]])
+    item, _ = pd.factorize(items, sort=True)
+    matrix = np.full((len(participants), item.max() + 1), np.nan)
+    matrix[who, item] = values
+    return np.asarray(participants), matrix
 
 
 def _loo_kappa(answers: np.ndarray, n_labels: int) -> list[tuple[float, int]]:
@@ -157,20 +161,55 @@ def _loo_kappa(answers: np.ndarray, n_labels: int) -> list[tuple[float, int]]:
 
 
 def _pairwise_kappa(answers: np.ndarray, n_labels: int) -> list[tuple[float, int]]:
-    n = answers.shape[0]
-    kappas = np.full((n, n), np.nan)
-    for a in range(n):
-        for b in range(a + 1, n):
-            both = ~np.isnan(answers[a]) & ~np.isnan(answers[b])
-            if both.any():
-                kappas[a, b] = kappas[b, a] = _kappa(
-                    answers[a, both].astype(int), answers[b, both].astype(int), n_labels
-                )
+    kappas = pairwise_cohen_kappa(answers, n_labels)
+    np.fill_diagonal(kappas, np.nan)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # a rater with no partner: NaN
         means = np.nanmean(kappas, axis=1)
     n_items = (~np.isnan(answers)).sum(axis=1)
     return [(float(m), int(k)) for m, k in zip(means, n_items, strict=True)]
+
+
+def pairwise_cohen_kappa(answers: np.ndarray, n_labels: int) -> np.ndarray:
+    """Cohen's kappa of every pair of raters, over the items both answered.
+
+    Parameters
+    ----------
+    answers : array of shape (n_raters, n_items)
+        Label codes ``0 .. n_labels - 1``, NaN where not answered.
+    n_labels : int
+        Number of categories.
+
+    Returns
+    -------
+    array of shape (n_raters, n_raters)
+        ``(po - pe) / (1 - pe)`` with ``po`` the observed agreement and ``pe`` the agreement
+        expected from the two raters' marginals on their common items (Cohen 1960); NaN when
+        undefined (``pe = 1`` or no common item), as :func:`sklearn.metrics.cohen_kappa_score`.
+
+    Notes
+    -----
+    Written here rather than calling :func:`sklearn.metrics.cohen_kappa_score` per pair
+    because a group of 100 has 4950 pairs and scikit-learn's input validation costs a few
+    milliseconds a call; the tests check every pair against scikit-learn.
+    """
+    answered = ~np.isnan(answers)
+    onehot = np.zeros((*answers.shape, n_labels))
+    r, j = np.nonzero(answered)
+    onehot[r, j, answers[r, j].astype(int)] = 1.0
+    mask = answered.astype(float)
+    n_common = mask @ mask.T
+    flat = onehot.reshape(answers.shape[0], -1)
+    observed = flat @ flat.T
+    # marginals of rater a on the items b answered, and of b on the items a answered
+    margin_a = np.einsum("ajc,bj->abc", onehot, mask)
+    expected = np.einsum("abc,bac->ab", margin_a, margin_a)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        po = observed / n_common
+        pe = expected / n_common**2
+        kappa = (po - pe) / (1 - pe)
+    kappa[(n_common == 0) | np.isclose(pe, 1.0)] = np.nan
+    return kappa
 
 
 def _delta_fleiss(answers: np.ndarray, n_labels: int) -> list[tuple[float, int]]:

@@ -297,9 +297,11 @@ def mixed_anova(
     """
     _check_mixed_anova(data, dv, within, between, subject, correction, alpha, nan_policy)
     frame = data[[subject, between, within, dv]].copy()
-    wide = frame.pivot_table(
-        index=subject, columns=within, values=dv, aggfunc="mean", observed=True, dropna=False
-    )
+    if isinstance(frame[within].dtype, pd.CategoricalDtype):
+        frame[within] = frame[within].cat.remove_unused_categories()
+    # One row per subject x level is checked above, so unstacking loses nothing; a subject
+    # without a row for some level gets a NaN cell.
+    wide = frame.set_index([subject, within])[dv].unstack(within).sort_index()
     complete = wide.notna().all(axis=1)
     dropped = tuple(wide.index[~complete])
     if dropped and nan_policy == "raise":

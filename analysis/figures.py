@@ -36,6 +36,7 @@ __all__ = [
     "confusion_figure",
     "report_figures",
     "figure_bytes",
+    "figure_formats",
     "save_figure",
 ]
 
@@ -245,11 +246,19 @@ def figure_bytes(fig: Figure, *, fmt: str = "png", dpi: int = 150) -> bytes:
     return buffer.getvalue()
 
 
+def figure_formats(fig: Figure, *, dpi: int = 150) -> dict[str, bytes]:
+    """Render ``fig`` as PNG then SVG; the constrained layout is solved once, for the PNG,
+    and frozen for the SVG (solving it is most of the drawing time)."""
+    png = figure_bytes(fig, fmt="png", dpi=dpi)
+    fig.set_layout_engine("none")
+    return {"png": png, "svg": figure_bytes(fig, fmt="svg", dpi=dpi)}
+
+
 def save_figure(fig: Figure, outdir: Path, stem: str, *, dpi: int = 150) -> dict[str, Path]:
     """Write ``fig`` as ``outdir/stem.png`` and ``outdir/stem.svg``; return the paths."""
     paths = {}
-    for fmt in ("png", "svg"):
+    for fmt, data in figure_formats(fig, dpi=dpi).items():
         path = Path(outdir) / f"{stem}.{fmt}"
-        path.write_bytes(figure_bytes(fig, fmt=fmt, dpi=dpi))
+        path.write_bytes(data)
         paths[fmt] = path
     return paths

@@ -181,6 +181,7 @@ def run_analysis(
     data = _io.load_responses(responses)
     data = _with_between(data, between=between)
     labels = _check_labels(data, labels=labels)
+    _check_cells(data)
     groups = tuple(pd.unique(data.drop_duplicates(SUBJECT).sort_values("group")["group"]))
 
     scores = _agreement.participant_agreement(data, method=agreement, group_col="group")
@@ -195,8 +196,6 @@ def run_analysis(
     _check_retained(kept, groups=groups)
 
     measures = _measures.participant_measures(kept, labels=list(labels))
-    intended = [e for e in labels if e in set(kept[WITHIN])]
-    _check_cells(measures, emotions=intended)
     anovas, listwise, posthocs = {}, {}, []
     factor_data = measures.rename(columns={"group": between}) if between != "group" else measures
     for dv in DVS:
@@ -313,17 +312,14 @@ def _check_retained(kept: pd.DataFrame, *, groups: tuple) -> None:
             )
 
 
-def _check_cells(measures: pd.DataFrame, *, emotions: list) -> None:
-    """Raise when a retained participant has no responses for some intended emotion."""
-    seen = measures.loc[measures["n"].fillna(0) > 0].groupby(SUBJECT)[WITHIN].agg(set)
-    absent = set(measures[SUBJECT]) - set(seen.index)
-    if absent:
-        who = sorted(absent, key=str)[0]
-        raise ValueError(f"participant {who!r} has no responses (missing cells)")
-    for who, done in seen.items():
-        missing = [e for e in emotions if e not in done]
-        if missing:
-            raise ValueError(
-                f"participant {who!r} has no responses for intended emotion {missing[0]!r} "
-                "(missing cell)"
-            )
+def _check_cells(data: pd.DataFrame) -> None:
+    """Raise when a participant has no responses for some intended emotion (an empty cell
+    of the design: every participant is shown every clip, so the export is incomplete)."""
+    counts = data.groupby([SUBJECT, WITHIN], observed=True).size().unstack(fill_value=0)
+    empty = counts.to_numpy() == 0
+    if empty.any():
+        row, col = np.argwhere(empty)[0]
+        raise ValueError(
+            f"participant {counts.index[row]!r} has no responses for intended emotion "
+            f"{counts.columns[col]!r} (missing cell)"
+        )

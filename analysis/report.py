@@ -102,12 +102,9 @@ def write_report(
     embedded: dict[str, str] = {}
     if figures:
         for stem, fig in _figures.report_figures(result, error=error).items():
-            png = _figures.figure_bytes(fig, fmt="png")
-            (out / f"{stem}.png").write_bytes(png)
-            (out / f"{stem}.svg").write_bytes(_figures.figure_bytes(fig, fmt="svg"))
-            paths[f"{stem}.png"] = out / f"{stem}.png"
-            paths[f"{stem}.svg"] = out / f"{stem}.svg"
-            embedded[stem] = base64.b64encode(png).decode("ascii")
+            for fmt, path in _figures.save_figure(fig, out, stem).items():
+                paths[f"{stem}.{fmt}"] = path
+            embedded[stem] = base64.b64encode(paths[f"{stem}.png"].read_bytes()).decode("ascii")
     paths["report"] = out / "report.html"
     paths["report"].write_text(
         render_html(result, figures=embedded, methods_text=methods_text, error=error),

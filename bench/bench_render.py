@@ -8,8 +8,10 @@ Prints, for a synthetic 10 s walking figure at 640x480 and 30 fps (no data files
   200 fps, drawing, encoding to WebM, reading the file back;
 * the drawing alone for each style, and the codec comparison that chose VP8 over VP9.
 
-Rendering should cost less than the encoder: ``render-only`` frames/s should be well above
-``blank`` frames/s. Run: ``.venv/bin/python bench/bench_render.py [--seconds 10]``.
+Rendering should cost less than the encoder: the drawing-only rates should be well above the
+``blank`` rate. Each task runs ``--repeat`` times and the best is kept; ``x blank`` compares
+CPU-time rates, which other jobs on a shared machine disturb less than wall time.
+Run: ``.venv/bin/python bench/bench_render.py [--seconds 10] [--repeat 2]``.
 """
 
 from __future__ import annotations
@@ -65,25 +67,47 @@ def walker(n_frames: int, fps: float, speed: float = 0.8) -> np.ndarray:
     return 100.0 * pos
 
 
-def _timed(fn):
-    start = time.perf_counter()
-    result = fn()
-    return result, time.perf_counter() - start
+def _timed(fn, repeat: int = 1):
+    """Run ``fn`` ``repeat`` times; return its result and the best wall and CPU seconds.
+
+    CPU time (this process, all threads) is reported beside wall time because the machine
+    is shared: other jobs stretch wall time, not CPU time.
+    """
+    best_wall = best_cpu = np.inf
+    for _ in range(repeat):
+        wall, cpu = time.perf_counter(), time.process_time()
+        result = fn()
+        best_wall = min(best_wall, time.perf_counter() - wall)
+        best_cpu = min(best_cpu, time.process_time() - cpu)
+    return result, best_wall, best_cpu
 
 
-def _codec_row(frames: list[np.ndarray], fourcc: str, path: Path) -> tuple[float, int]:
+def _encode(frames: list[np.ndarray], fourcc: str, path: Path) -> int:
     writer = cv2.VideoWriter(str(path), cv2.CAP_FFMPEG, cv2.VideoWriter_fourcc(*fourcc), 30.0,
                              (frames[0].shape[1], frames[0].shape[0]))
-    start = time.perf_counter()
     for frame in frames:
         writer.write(frame)
     writer.release()
-    return len(frames) / (time.perf_counter() - start), path.stat().st_size
+    return path.stat().st_size
+
+
+def _psnr(frames: list[np.ndarray], path: Path) -> float:
+    """Mean PSNR (dB) of the decoded video against the frames written."""
+    cap = cv2.VideoCapture(str(path))
+    scores = []
+    for frame in frames:
+        ok, decoded = cap.read()
+        if not ok:
+            break
+        scores.append(cv2.PSNR(frame, decoded))
+    cap.release()
+    return float(np.mean(scores))
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=10.0, help="clip length (10)")
+    parser.add_argument("--repeat", type=int, default=2, help="runs per task, best kept (2)")
     args = parser.parse_args(argv)
     capture = walker(round(args.seconds * 200), 200.0)  # the demo actor's capture rate
     video = resample_to_video(capture, fps=200.0)
@@ -97,23 +121,27 @@ def main(argv: list[str] | None = None) -> int:
         tmp = Path(tmp)
         blank = np.empty((style.height, style.width, 3), np.uint8)
         blank[:] = style.background[::-1]
-        rows = []
-        res, dt = _timed(lambda: write_video((blank.copy() for _ in range(n)), tmp / "b.webm"))
-        blank_fps = n / dt
-        rows.append(("blank (encode only)", blank_fps, (tmp / "b.webm").stat().st_size, res))
-        res, dt = _timed(lambda: render_stick(capture, PARENTS, tmp / "s.webm", fps=200.0,
-                                              head=3, poster=tmp / "s.png"))
-        rows.append(("stick (render+encode)", n / dt, (tmp / "s.webm").stat().st_size, res))
-        res, dt = _timed(lambda: render_points(capture[:, EFFECTORS], tmp / "p.webm",
-                                               fps=200.0, poster=tmp / "p.png"))
-        rows.append(("points (render+encode)", n / dt, (tmp / "p.webm").stat().st_size, res))
+        tasks = {
+            "blank (encode only)": lambda: write_video((blank.copy() for _ in range(n)),
+                                                       tmp / "blank.webm"),
+            "stick (render+encode)": lambda: render_stick(
+                capture, PARENTS, tmp / "stick.webm", fps=200.0, head=3,
+                poster=tmp / "stick.png"),
+            "points (render+encode)": lambda: render_points(
+                capture[:, EFFECTORS], tmp / "points.webm", fps=200.0,
+                poster=tmp / "points.png"),
+        }
+        print(f"\n{'task':<26}{'frames/s':>10}{'cpu f/s':>9}{'x blank':>9}{'file kB':>9}"
+              "  renditions")
+        blank_fps = None
+        for name, task in tasks.items():
+            result, wall, cpu = _timed(task, args.repeat)
+            blank_fps = blank_fps or n / cpu
+            size = result.renditions["webm"].stat().st_size
+            print(f"{name:<26}{n / wall:>10.1f}{n / cpu:>9.1f}{n / cpu / blank_fps:>9.2f}"
+                  f"{size / 1000:>9.0f}  {','.join(result.renditions)}")
 
-        print(f"\n{'task':<26}{'frames/s':>10}{'x blank':>9}{'file kB':>9}  renditions")
-        for name, fps, size, result in rows:
-            kinds = ",".join(result.renditions)
-            print(f"{name:<26}{fps:>10.1f}{fps / blank_fps:>9.2f}{size / 1000:>9.0f}  {kinds}")
-
-        print(f"\n{'drawing only':<26}{'frames/s':>10}{'x blank':>9}")
+        print(f"\n{'drawing only':<26}{'frames/s':>10}{'cpu f/s':>9}{'x blank':>9}")
         for name, make in (
             ("stick", lambda s: stick_frames(video, PARENTS, cam, style=s, head=3)),
             ("points", lambda s: points_frames(video[:, EFFECTORS], cam, fps=30.0, style=s)),
@@ -122,14 +150,17 @@ def main(argv: list[str] | None = None) -> int:
              lambda s: points_frames(video[:, EFFECTORS], cam, fps=30.0, style=s)),
         ):
             s = RenderStyle(supersample=2) if "supersample" in name else style
-            _, dt = _timed(lambda make=make, s=s: sum(1 for _ in make(s)))
-            print(f"{name:<26}{n / dt:>10.1f}{n / dt / blank_fps:>9.2f}")
+            _, wall, cpu = _timed(lambda make=make, s=s: sum(1 for _ in make(s)), args.repeat)
+            print(f"{name:<26}{n / wall:>10.1f}{n / cpu:>9.1f}{n / cpu / blank_fps:>9.2f}")
 
         frames = list(stick_frames(video, PARENTS, cam, style=style, head=3))
-        print(f"\n{'codec (stick frames)':<26}{'frames/s':>10}{'file kB':>9}")
+        print(f"\n{'codec (stick frames)':<26}{'frames/s':>10}{'cpu f/s':>9}{'file kB':>9}"
+              f"{'PSNR dB':>9}")
         for fourcc in ("VP80", "VP90"):
-            fps, size = _codec_row(frames, fourcc, tmp / f"c_{fourcc}.webm")
-            print(f"{fourcc:<26}{fps:>10.1f}{size / 1000:>9.0f}")
+            size, wall, cpu = _timed(lambda f=fourcc: _encode(frames, f, tmp / f"{f}.webm"),
+                                     args.repeat)
+            psnr = _psnr(frames, tmp / f"{fourcc}.webm")
+            print(f"{fourcc:<26}{n / wall:>10.1f}{n / cpu:>9.1f}{size / 1000:>9.0f}{psnr:>9.1f}")
     return 0
 
 

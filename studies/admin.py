@@ -7,15 +7,31 @@ import io
 
 from django.contrib import admin, messages
 from django.http import HttpRequest, HttpResponse
-from django.shortcuts import get_object_or_404, render
+from django.shortcuts import get_object_or_404, redirect, render
 from django.urls import path, reverse
 from django.utils.html import format_html, format_html_join
 
-from studies.forms import MTurkResultsForm
-from studies.models import Clip, Group, Participant, Report, Response, Study
+from studies.forms import MotionImportForm, MTurkResultsForm
+from studies.models import (
+    Candidate,
+    Clip,
+    Group,
+    MotionDatabase,
+    MotionRecord,
+    Participant,
+    Report,
+    ResampleRun,
+    Response,
+    StimulusJob,
+    Study,
+)
 from studies.selectors import study_progress, write_responses_csv
 from studies.services import ServiceError
+from studies.services.motion_db import motion_database_import_zip
 from studies.services.mturk import mturk_verify_results
+from studies.services.paper_studies import runs_after_resample, study1_build, study2_build
+from studies.services.resampling import candidate_vote, candidates_select
+from studies.services.stimuli import job_retry, study_generation_status
 from studies.services.reports import report_request
 from studies.services.studies import group_close, participant_exclude, study_close, study_launch
 
@@ -43,9 +59,10 @@ class StudyAdmin(admin.ModelAdmin):
     filter_horizontal = ("exclusive_with",)
     actions = ["launch", "close", "build_report", "export_csv"]
     # Status changes go through the launch/close actions, which enforce the rules.
-    readonly_fields = ("status", "progress_table", "participant_link", "launched_at", "closed_at")
+    readonly_fields = ("status", "progress_table", "generation", "participant_link", "launched_at",
+                       "closed_at")
     fieldsets = (
-        (None, {"fields": ("name", "slug", "status", "participant_link", "progress_table")}),
+        (None, {"fields": ("name", "slug", "status", "participant_link", "progress_table", "generation")}),
         ("Design (frozen once live)", {"fields": (
             "emotion_labels", ("valence_min", "valence_max"), ("valence_low_label", "valence_high_label"),
             ("arousal_min", "arousal_max"), ("arousal_low_label", "arousal_high_label"),
@@ -86,6 +103,15 @@ class StudyAdmin(admin.ModelAdmin):
             reverse("admin:studies_study_export", args=[obj.pk]),
             reverse("admin:studies_study_verify_mturk", args=[obj.pk]),
         )
+
+    @admin.display(description="clip generation")
+    def generation(self, obj: Study) -> str:
+        if not obj.pk:
+            return "-"
+        counts = study_generation_status(study=obj)
+        url = reverse("admin:studies_stimulusjob_changelist") + f"?clip__group__study__id__exact={obj.pk}"
+        return format_html('{} queued, {} running, {} done, {} failed (<a href="{}">details, retry</a>)',
+                           counts["queued"], counts["running"], counts["done"], counts["failed"], url)
 
     @admin.display(description="participant link")
     def participant_link(self, obj: Study) -> str:
@@ -255,3 +281,153 @@ class ReportAdmin(admin.ModelAdmin):
         for report in queryset:
             report_request(study=report.study, trigger="rebuilt on demand")
         self.message_user(request, "Rebuild queued.")
+
+
+@admin.register(StimulusJob)
+class StimulusJobAdmin(admin.ModelAdmin):
+    list_display = ("clip", "study", "status", "attempts", "short_error", "updated_at")
+    list_filter = ("status", "clip__group__study")
+    readonly_fields = ("clip", "record", "candidate", "params", "key", "status", "attempts", "error",
+                       "updated_at")
+    actions = ["retry"]
+
+    @admin.display(description="study")
+    def study(self, obj: StimulusJob) -> str:
+        return obj.clip.group.study.slug
+
+    @admin.display(description="error")
+    def short_error(self, obj: StimulusJob) -> str:
+        return obj.error[:120]
+
+    @admin.action(description="Retry generation")
+    def retry(self, request: HttpRequest, queryset) -> None:
+        for job in queryset.exclude(status=StimulusJob.Status.DONE):
+            job_retry(job=job)
+        self.message_user(request, "Queued again.")
+
+    def has_add_permission(self, request) -> bool:
+        return False
+
+
+class MotionRecordInline(admin.TabularInline):
+    model = MotionRecord
+    extra = 0
+    fields = ("file", "actor", "emotion", "action", "repetition", "fps", "n_frames")
+    readonly_fields = fields
+    can_delete = False
+
+
+@admin.register(MotionDatabase)
+class MotionDatabaseAdmin(admin.ModelAdmin):
+    list_display = ("name", "n_records", "created_at")
+    inlines = [MotionRecordInline]
+    readonly_fields = ("directory",)
+    actions = ["build_study1", "build_study2"]
+
+    def get_urls(self):
+        return [path("import/", self.admin_site.admin_view(self.import_view),
+                     name="studies_motiondatabase_import")] + super().get_urls()
+
+    @admin.display(description="records")
+    def n_records(self, obj: MotionDatabase) -> int:
+        return obj.records.count()
+
+    def import_view(self, request: HttpRequest) -> HttpResponse:
+        form = MotionImportForm(request.POST or None, request.FILES or None)
+        if request.method == "POST" and form.is_valid():
+            try:
+                db = motion_database_import_zip(name=form.cleaned_data["name"],
+                                                archive=form.cleaned_data["archive"])
+            except ValueError as exc:
+                form.add_error("archive", str(exc))
+            else:
+                self.message_user(request, f"Imported {db.records.count()} motion files into {db}.")
+                return redirect("admin:studies_motiondatabase_change", db.pk)
+        context = {**self.admin_site.each_context(request), "form": form, "opts": self.model._meta,
+                   "title": "Import a motion database (zip of BVH files + labels.csv)"}
+        return render(request, "admin/studies/motiondatabase/import.html", context)
+
+    @admin.action(description="Build study 1 (representation) from this database")
+    def build_study1(self, request: HttpRequest, queryset) -> None:
+        for db in queryset:
+            try:
+                study = study1_build(database=db, slug=f"{db.pk}-study1", name=f"Study 1: {db.name}")
+                self.message_user(request, f"Built {study}; its clips are generating.")
+            except (ServiceError, ValueError) as exc:
+                self.message_user(request, f"{db}: {exc}", level=messages.ERROR)
+
+    @admin.action(description="Build study 2 (generation source) from this database")
+    def build_study2(self, request: HttpRequest, queryset) -> None:
+        for db in queryset:
+            try:
+                study = study2_build(database=db, slug=f"{db.pk}-study2", name=f"Study 2: {db.name}",
+                                     selection="annotators")
+                self.message_user(request, f"Built {study}; pick the re-sampled candidates when ready.")
+            except (ServiceError, ValueError) as exc:
+                self.message_user(request, f"{db}: {exc}", level=messages.ERROR)
+
+
+class CandidateInline(admin.TabularInline):
+    model = Candidate
+    extra = 0
+    fields = ("index", "start_frame", "n_frames", "expressiveness", "selected", "votes")
+    readonly_fields = fields
+    can_delete = False
+
+    @admin.display(description="picked by")
+    def votes(self, obj: Candidate) -> str:
+        return ", ".join(u.username for u in obj.voters.all()) or "-"
+
+
+@admin.register(ResampleRun)
+class ResampleRunAdmin(admin.ModelAdmin):
+    list_display = ("__str__", "status", "n_selected", "updated_at")
+    list_filter = ("status", "emotion")
+    readonly_fields = ("database", "actor", "emotion", "n_frames", "seed", "status", "output", "report",
+                       "error")
+    inlines = [CandidateInline]
+    actions = ["select_by_annotators", "select_automatically"]
+
+    @admin.display(description="selected")
+    def n_selected(self, obj: ResampleRun) -> int:
+        return obj.candidates.filter(selected=True).count()
+
+    def _select(self, request: HttpRequest, queryset, method: str) -> None:
+        for run in queryset:
+            try:
+                candidates_select(run=run, method=method)
+            except ServiceError as exc:
+                self.message_user(request, f"{run}: {exc.message}", level=messages.ERROR)
+                continue
+            for study in Study.objects.filter(groups__clips__metadata__run=run.pk).distinct():
+                runs_after_resample(study=study)
+        self.message_user(request, "Selection done where possible.")
+
+    @admin.action(description="Select by the annotators' picks (paper's rule)")
+    def select_by_annotators(self, request: HttpRequest, queryset) -> None:
+        self._select(request, queryset, "annotators")
+
+    @admin.action(description="Select automatically (expressiveness ranking)")
+    def select_automatically(self, request: HttpRequest, queryset) -> None:
+        self._select(request, queryset, "automatic")
+
+
+@admin.register(Candidate)
+class CandidateAdmin(admin.ModelAdmin):
+    list_display = ("__str__", "run", "start_frame", "n_frames", "expressiveness", "selected")
+    list_filter = ("run__emotion", "selected")
+    readonly_fields = ("run", "index", "start_frame", "n_frames", "expressiveness", "selected", "preview")
+    actions = ["pick"]
+
+    @admin.action(description="Pick as one of my two most expressive (annotator)")
+    def pick(self, request: HttpRequest, queryset) -> None:
+        for candidate in queryset:
+            try:
+                candidate_vote(candidate=candidate, annotator=request.user)
+            except ServiceError as exc:
+                self.message_user(request, exc.message, level=messages.ERROR)
+                return
+        self.message_user(request, f"Recorded {queryset.count()} pick(s).")
+
+    def has_add_permission(self, request) -> bool:
+        return False

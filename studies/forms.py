@@ -48,4 +48,5 @@ class MTurkResultsForm(forms.Form):
 
 
 class MotionImportForm(forms.Form):
-    archive = forms.FileField(label="Zip of BVH files with labels.csv")
+    name = forms.CharField(max_length=100, label="Database name")
+    archive = forms.FileField(label="Zip of BVH files with labels.csv (file, actor, emotion, action, repetition)")

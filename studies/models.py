@@ -312,3 +312,115 @@ class Report(models.Model):
 
     def __str__(self) -> str:
         return f"report {self.pk} of {self.study.slug} ({self.status})"
+
+
+class MotionDatabase(models.Model):
+    """A set of labelled motion-capture files (uploaded, or the demo actor's)."""
+
+    name = models.CharField(max_length=100, unique=True)
+    directory = models.CharField(max_length=300, help_text="Folder under MEDIA_ROOT.")
+    description = models.TextField(blank=True)
+    created_at = models.DateTimeField(auto_now_add=True)
+
+    def __str__(self) -> str:
+        return self.name
+
+
+class MotionRecord(models.Model):
+    """One labelled BVH file of a motion database."""
+
+    database = models.ForeignKey(MotionDatabase, on_delete=models.CASCADE, related_name="records")
+    file = models.CharField(max_length=300, help_text="Path under MEDIA_ROOT.")
+    actor = models.CharField(max_length=60)
+    emotion = models.CharField(max_length=60)
+    action = models.CharField(max_length=60)
+    repetition = models.PositiveSmallIntegerField(default=1)
+    fps = models.FloatField()
+    n_frames = models.PositiveIntegerField()
+    checksum = models.CharField(max_length=64)
+
+    class Meta:
+        ordering = ["database", "actor", "action", "emotion", "repetition"]
+        constraints = [models.UniqueConstraint(fields=["database", "file"], name="record_file_unique")]
+
+    def __str__(self) -> str:
+        return f"{self.actor} {self.action} {self.emotion} #{self.repetition}"
+
+    @property
+    def duration_s(self) -> float:
+        return self.n_frames / self.fps
+
+
+class ResampleRun(models.Model):
+    """A long LGB re-sampled sequence of one actor and emotion, and its candidate segments."""
+
+    class Status(models.TextChoices):
+        QUEUED = "queued", "Queued"
+        RUNNING = "running", "Running"
+        DONE = "done", "Done"
+        FAILED = "failed", "Failed"
+
+    database = models.ForeignKey(MotionDatabase, on_delete=models.CASCADE, related_name="resample_runs")
+    actor = models.CharField(max_length=60)
+    emotion = models.CharField(max_length=60)
+    n_frames = models.PositiveIntegerField(default=30_000)
+    seed = models.BigIntegerField(default=0)
+    status = models.CharField(max_length=10, choices=Status.choices, default=Status.QUEUED)
+    output = models.CharField(max_length=300, blank=True, help_text="BVH under MEDIA_ROOT.")
+    report = models.JSONField(default=dict, blank=True)
+    error = models.TextField(blank=True)
+    updated_at = models.DateTimeField(auto_now=True)
+
+    class Meta:
+        constraints = [models.UniqueConstraint(
+            fields=["database", "actor", "emotion", "n_frames", "seed"], name="resample_run_unique")]
+
+    def __str__(self) -> str:
+        return f"LGB {self.actor} {self.emotion} ({self.n_frames} frames, seed {self.seed})"
+
+
+class Candidate(models.Model):
+    """A segment of a re-sampled sequence proposed to the annotators."""
+
+    run = models.ForeignKey(ResampleRun, on_delete=models.CASCADE, related_name="candidates")
+    index = models.PositiveSmallIntegerField()
+    start_frame = models.PositiveIntegerField()
+    n_frames = models.PositiveIntegerField()
+    expressiveness = models.FloatField(help_text="Automatic score (see synthesis.expressiveness).")
+    preview = models.FileField(upload_to="candidates/", blank=True)
+    selected = models.BooleanField(default=False)
+    voters = models.ManyToManyField("auth.User", blank=True, related_name="candidate_votes")
+
+    class Meta:
+        ordering = ["run", "index"]
+        constraints = [models.UniqueConstraint(fields=["run", "index"], name="candidate_index_unique")]
+
+    def __str__(self) -> str:
+        return f"{self.run.emotion} candidate {self.index}"
+
+
+class StimulusJob(models.Model):
+    """The generation of one clip's video; the experimenter follows these in the admin."""
+
+    class Status(models.TextChoices):
+        QUEUED = "queued", "Queued"
+        RUNNING = "running", "Running"
+        DONE = "done", "Done"
+        FAILED = "failed", "Failed"
+
+    clip = models.OneToOneField(Clip, on_delete=models.CASCADE, related_name="job")
+    record = models.ForeignKey(MotionRecord, null=True, blank=True, on_delete=models.PROTECT)
+    candidate = models.ForeignKey(Candidate, null=True, blank=True, on_delete=models.PROTECT)
+    params = models.JSONField(default=dict)
+    key = models.CharField(max_length=64, blank=True, help_text="Hash of inputs and parameters.")
+    status = models.CharField(max_length=10, choices=Status.choices, default=Status.QUEUED)
+    attempts = models.PositiveSmallIntegerField(default=0)
+    error = models.TextField(blank=True)
+    updated_at = models.DateTimeField(auto_now=True)
+
+    class Meta:
+        constraints = [models.CheckConstraint(
+            condition=Q(record__isnull=False) | Q(candidate__isnull=False), name="job_has_a_source")]
+
+    def __str__(self) -> str:
+        return f"job for {self.clip}"

@@ -1,19 +1,74 @@
-"""Celery tasks: thin, idempotent adapters that re-fetch by id and call one service."""
+"""Celery tasks: thin, idempotent adapters that re-fetch by id and call one service.
+
+Heavy work (rendering, re-sampling) is named ``kinopsis.synthesis.*`` and routed to the
+``synthesis`` queue. Every task acknowledges late and is re-queued if its worker dies
+(``acks_late`` + ``reject_on_worker_lost``); only transient errors (database or broker
+connections) are retried, with exponential backoff; hard and soft time limits bound a
+stuck render.
+"""
 
 from __future__ import annotations
 
-from celery import shared_task
+import logging
 
-from studies.models import Report
+from celery import shared_task
+from django.db import DatabaseError, InterfaceError, OperationalError
+
+from studies.models import Report, ResampleRun, StimulusJob
 from studies.services.reports import report_build
 
+logger = logging.getLogger(__name__)
+TRANSIENT = (OperationalError, InterfaceError, ConnectionError, TimeoutError)
+_HEAVY = dict(acks_late=True, reject_on_worker_lost=True, autoretry_for=TRANSIENT,
+              retry_backoff=5, retry_backoff_max=300, retry_jitter=True, max_retries=5)
 
-@shared_task(
-    name="kinopsis.reports.build", acks_late=True, reject_on_worker_lost=True,
-    soft_time_limit=600, time_limit=660,
-)
+
+@shared_task(name="kinopsis.reports.build", soft_time_limit=600, time_limit=660, **_HEAVY)
 def build_report(report_id: int) -> str:
     report = Report.objects.select_related("study").get(pk=report_id)
     if report.status == Report.Status.DONE:
         return report.html.name
     return report_build(report=report).html.name
+
+
+@shared_task(name="kinopsis.synthesis.render_clip", soft_time_limit=900, time_limit=960, **_HEAVY)
+def render_clip(job_id: int) -> str:
+    from studies.services.stimuli import job_fail, job_run
+
+    job = StimulusJob.objects.select_related("clip", "record", "candidate__run").get(pk=job_id)
+    if job.status == StimulusJob.Status.DONE and job.clip.is_ready:
+        return job.clip.video.name
+    try:
+        return job_run(job=job).clip.video.name
+    except TRANSIENT:
+        raise
+    except DatabaseError:
+        raise
+    except Exception as exc:  # a permanent failure: the experimenter sees it and can retry
+        logger.exception("render of clip %s failed", job.clip_id)
+        job_fail(job_id=job_id, error=f"{type(exc).__name__}: {exc}")
+        return ""
+
+
+@shared_task(name="kinopsis.synthesis.resample", soft_time_limit=1800, time_limit=1900, **_HEAVY)
+def resample(run_id: int) -> str:
+    from studies.services.resampling import run_execute
+
+    run = ResampleRun.objects.get(pk=run_id)
+    if run.status == ResampleRun.Status.DONE and run.output:
+        return run.output
+    try:
+        output = run_execute(run=run).output
+    except TRANSIENT:
+        raise
+    except Exception as exc:
+        logger.exception("re-sampling run %s failed", run_id)
+        ResampleRun.objects.filter(pk=run_id).update(status=ResampleRun.Status.FAILED,
+                                                     error=f"{type(exc).__name__}: {exc}"[:4000])
+        return ""
+    from studies.models import Study
+    from studies.services.paper_studies import runs_after_resample
+
+    for study in Study.objects.filter(groups__clips__metadata__run=run_id).distinct():
+        runs_after_resample(study=study)
+    return output

@@ -40,6 +40,10 @@ _WALK_DURATION = 6.0  # seconds; the walk is cyclic, so tempo changes cadence, n
 _SCRIPT_DURATION = 5.5  # seconds of the neutral scripted actions; divided by tempo
 
 # Normal-gait shapes over one stride (phase 0 = heel strike of that leg, toe-off ~0.62).
+# The hip peaks before heel strike and is already extending at contact (late-swing
+# retraction), which brings the landing foot to rest instead of sliding it forward.
+_HIP = ((0.0, 1.0), (0.12, 0.8), (0.3, 0.2), (0.5, -0.6), (0.6, -0.45), (0.75, 0.45),
+        (0.88, 1.05), (0.95, 1.06))  # flexion, scaled by the stride amplitude
 _KNEE = ((0.0, 4.0), (0.13, 17.0), (0.4, 5.0), (0.6, 38.0), (0.72, 60.0), (0.86, 28.0),
          (0.96, 4.0))
 _FOOT_PITCH = ((0.0, -14.0), (0.08, 0.0), (0.42, 0.0), (0.55, 12.0), (0.64, 28.0),
@@ -67,7 +71,7 @@ def _walk(u: np.ndarray, style: EmotionStyle, rng: np.random.Generator) -> np.nd
     phase = 0.95 * style.tempo * u + rng.uniform(0.0, 1.0)  # stride cycles, left leg
     for side, offset, sign in (("l", 0.0, 1.0), ("r", 0.5, -1.0)):
         p = phase + offset
-        hip = 7.5 + 18.0 * amp * np.cos(2 * np.pi * p)  # anatomical flexion, degrees
+        hip = 7.5 + 18.0 * amp * periodic(_HIP, p)  # anatomical flexion, degrees
         knee = 4.0 + (periodic(_KNEE, p) - 4.0) * amp**0.7
         a[:, _J(f"thigh_{side}"), X] = -hip
         a[:, _J(f"shin_{side}"), X] = knee
@@ -199,7 +203,7 @@ def apply_style(angles: np.ndarray, t: np.ndarray, style: EmotionStyle, fps: flo
     breathing = np.sin(2 * np.pi * 0.25 * style.tempo * t + rng.uniform(0, 2 * np.pi))
     a[:, _J("chest"), X] += 0.8 * breathing
     # Slow idiosyncratic drift of every joint: no two repetitions are the same.
-    a += 1.2 * smooth_noise(t.size, fps, 0.5, rng, a[0].size).reshape(a.shape)
+    a += 0.6 * smooth_noise(t.size, fps, 0.3, rng, a[0].size).reshape(a.shape)
     a = lowpass(a, style.smoothing, fps)
     if style.tremor > 0:
         shake = tremor_signal(t.size, fps, rng, len(_TREMBLING) * 3)

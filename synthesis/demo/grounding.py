@@ -23,8 +23,8 @@ __all__ = ["grounded_motion", "foot_contact_heights"]
 
 _ANKLE_HEIGHT = 8.0  # cm: ankle above the sole with the foot flat (rest pose)
 _BALL_HEIGHT = 1.5  # cm: toe joint above the sole
-_ROOT_SMOOTHING = 0.03  # s: Gaussian low-pass of the root height and velocity
-_STANCE_SOFTNESS = 0.5  # cm: height difference over which the stance weight shifts
+_ROOT_SMOOTHING = 0.01  # s: Gaussian low-pass of the root height and velocity
+_STANCE_SOFTNESS = 0.05  # cm: height difference over which the stance weight shifts
 
 
 def foot_contact_heights(positions: np.ndarray) -> np.ndarray:
@@ -68,7 +68,7 @@ def grounded_motion(angles: np.ndarray, fps: float, *, locomotion: bool) -> Moti
     root = np.zeros((n_frames, 3))
     # The lowest point switches between heel, ball and the two feet, which puts kinks in
     # the root height; a light low-pass removes the spurious jerk they would add to every
-    # joint, at the price of the feet leaving or entering the floor by a few millimetres.
+    # joint, at the price of the feet leaving or entering the floor by up to about 2 mm.
     root[:, 1] = lowpass(-heights.min(axis=1), _ROOT_SMOOTHING, fps)
     ankles = relative[:, [joint_index("foot_l"), joint_index("foot_r")]]
     if locomotion:

@@ -9,15 +9,13 @@ from __future__ import annotations
 import csv
 import io
 import os
-import warnings
 from pathlib import Path
 from urllib.parse import parse_qs
 
 import pytest
-from django.urls import Resolver404, resolve
+from django.urls import reverse
 
 from studies.models import Participant, Response, Study
-from studies.services.mturk import mturk_verify_results
 
 WORKER, ASSIGNMENT, HIT = "A3E2EWORKER", "3E2EASSIGNMENT", "3E2EHIT"
 
@@ -42,16 +40,7 @@ document.addEventListener("playing", (e) => {
 
 def _verify_in_admin(page, live_server, study: Study, staff_user, csv_text: str) -> list[dict]:
     """Upload the batch CSV to the admin's verify view; return the rows of its answer."""
-    path = f"/admin/studies/study/{study.pk}/verify-mturk/"
-    try:
-        routed = "verify" in (resolve(path).url_name or "")
-    except Resolver404:
-        routed = False
-    if not routed:
-        warnings.warn(f"{path} is not routed yet: verifying with the service directly",
-                      stacklevel=2)
-        out, _verdicts = mturk_verify_results(study=study, csv_text=csv_text)
-        return list(csv.DictReader(io.StringIO(out)))
+    path = reverse("admin:studies_study_verify_mturk", args=[study.pk])
     page.goto(f"{live_server.url}/admin/login/?next={path}")
     page.fill("#id_username", staff_user.username)
     page.fill("#id_password", staff_user.raw_password)
@@ -86,12 +75,16 @@ def _answer_by_touch(page, *, emotion: str, valence: int, arousal: int) -> None:
     page.get_by_role("button", name="Next").click()
 
 
-def _screenshots(page, directory: str) -> None:
+def _screenshots(page, name: str) -> None:
+    """Save ``name`` at phone and desktop sizes when KINOPSIS_SCREENSHOT_DIR is set."""
+    directory = os.environ.get("KINOPSIS_SCREENSHOT_DIR")
+    if not directory:
+        return
     out = Path(directory)
     out.mkdir(parents=True, exist_ok=True)
-    page.screenshot(path=str(out / "trial-phone-390x844.png"), full_page=True)
+    page.screenshot(path=str(out / f"{name}-phone-390x844.png"), full_page=True)
     page.set_viewport_size({"width": 1280, "height": 900})
-    page.screenshot(path=str(out / "trial-desktop-1280x900.png"), full_page=True)
+    page.screenshot(path=str(out / f"{name}-desktop-1280x900.png"), full_page=True)
     page.set_viewport_size({"width": 390, "height": 844})
 
 
@@ -106,10 +99,23 @@ def test_mturk_worker_completes_a_study_in_chromium(page, live_server, live_stud
                       body="<!doctype html><title>MTurk</title><p id='submitted'>HIT submitted</p>")
 
     page.route(f"{live_server.url}/mturk/externalSubmit", external_submit)
+
+    dropped: list[str] = []
+
+    def drop_first_answer(route) -> None:
+        # The first answer is lost on the wire once: the page must retry it by itself.
+        if route.request.method == "POST" and not dropped:
+            dropped.append(route.request.url)
+            route.abort("connectionreset")
+        else:
+            route.continue_()
+
+    page.route("**/api/participants/*/trials/*", drop_first_answer)
     page.add_init_script(RECORD_MEDIA_EVENTS)
 
     page.goto(f"{live_server.url}/s/{live_study.slug}/?workerId={WORKER}&assignmentId={ASSIGNMENT}"
               f"&hitId={HIT}&turkSubmitTo={live_server.url}")
+    _screenshots(page, "landing")
     page.get_by_label("I have read the information above and agree to take part.").check()
     page.get_by_label("Age (years)").fill("29")
     page.get_by_label("Gender").select_option("female")
@@ -131,8 +137,8 @@ def test_mturk_worker_completes_a_study_in_chromium(page, live_server, live_stud
         page.wait_for_function(f"window.__ended.length === {i + 1}", timeout=15_000)
         ended.append(page.evaluate(f"window.__ended[{i}]"))
         assert page.evaluate("document.getElementById('answer-fields').disabled") is False
-        if i == 0 and os.environ.get("KINOPSIS_SCREENSHOT_DIR"):
-            _screenshots(page, os.environ["KINOPSIS_SCREENSHOT_DIR"])
+        if i == 0:
+            _screenshots(page, "trial")
         answer = (labels[(i + 1) % len(labels)], 1 + (i % 7), 7 - (i % 7))
         chosen.append(answer)
         if i == n_trials - 1:
@@ -145,6 +151,7 @@ def test_mturk_worker_completes_a_study_in_chromium(page, live_server, live_stud
 
     page.wait_for_url("**/done")
     code = page.locator("#completion-code").inner_text().strip()
+    _screenshots(page, "done")
 
     # Every clip really played to its end, with the form locked until then.
     trials = list(participant.trials.select_related("clip").order_by("position"))
@@ -161,6 +168,14 @@ def test_mturk_worker_completes_a_study_in_chromium(page, live_server, live_stud
     assert all(r.watched_to_end and not r.too_fast and r.response_ms > 0 for r in responses)
     participant.refresh_from_db()
     assert participant.status == Participant.Status.COMPLETED
+
+    assert len(dropped) == 1  # ...and the retried answer was stored once, above
+
+    # The copy button puts the code on the clipboard.
+    page.context.grant_permissions(["clipboard-read", "clipboard-write"], origin=live_server.url)
+    page.get_by_role("button", name="Copy the code").click()
+    page.wait_for_function("document.getElementById('copy-status').textContent === 'Copied.'")
+    assert page.evaluate("navigator.clipboard.readText()") == code
 
     # The hand-back to MTurk posts the assignment and the code.
     page.get_by_role("button", name="Submit the HIT").click()

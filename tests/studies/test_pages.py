@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+from pathlib import Path
 
 import pytest
 from django.test import Client
@@ -302,7 +303,13 @@ def test_a_crafted_submit_url_never_becomes_a_form_action(client, live_study):
 
 def test_pages_load_no_external_resource(client, live_study):
     participant = enrol(client, live_study, MTURK)
-    for url in (landing_url(live_study), reverse("studies:session", args=[participant.token])):
+    urls = [landing_url(live_study), reverse("studies:session", args=[participant.token])]
+    complete(client, participant)
+    urls.append(reverse("studies:done", args=[participant.token]))
+    for url in urls:
         html = client.get(url).content.decode()
-        for ref in re.findall(r'(?:src|href)="([^"]+)"', html):
-            assert ref.startswith(("/", "#")), ref
+        refs = re.findall(r'(?:src|href)="([^"]+)"', html)
+        assert refs and all(ref.startswith(("/", "#")) for ref in refs), refs
+    for asset in (Path(__file__).parents[2] / "studies" / "static" / "studies").iterdir():
+        text = asset.read_text()
+        assert "http:" not in text and "https:" not in text and "@import" not in text, asset

@@ -125,7 +125,8 @@
     watchStatus.textContent = "Now answer the three questions.";
     var first = form.querySelector("input[name=emotion]");
     first.focus({ preventScroll: true });
-    form.scrollIntoView({ behavior: "smooth", block: "start" });
+    var calm = window.matchMedia && window.matchMedia("(prefers-reduced-motion: reduce)").matches;
+    form.scrollIntoView({ behavior: calm ? "auto" : "smooth", block: "start" });
   }
 
   video.addEventListener("timeupdate", function () {

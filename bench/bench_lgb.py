@@ -1,0 +1,116 @@
+"""Benchmark: Local Grid Bootstrap frames per second, kd-tree versus brute-force search.
+
+Generates 30,000 frames (``--frames``) for each of the four processes of the paper
+(head 3D p=3, right and left elbow-hand 6D p=1, lower body 9D p=1; section 5.2.1), on one
+core, with the neighbourhoods found by scipy's cKDTree and, in the same run, by a
+brute-force search (numpy distances to every observed state) as the baseline.
+
+Data: one emotion of the shared Bandai set (``happy``, 4 files at 30 fps) when
+``../shared`` exists beside the project, and always a synthetic emotion at the paper's
+200 fps (4 sequences of 8 s, closed with 250-frame transitions), whose larger database is
+where the kd-tree earns its keep.
+
+Run: ``.venv/bin/python bench/bench_lgb.py [--frames 30000]``. Exits 0.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")  # one core, before numpy loads its BLAS
+
+import argparse  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+from threadpoolctl import threadpool_limits  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from synthesis.lgb import lgb_fit, lgb_generate  # noqa: E402
+from synthesis.transitions import close_trajectories, transition_frames  # noqa: E402
+
+BANDAI = ROOT.parent / "shared" / "mocap" / "bandai-namco-1"
+# name, dimensions, Markov order, observed columns (section 5.2.1)
+PROCESSES = (("head", 3, 3, ()), ("right arm", 6, 1, ()), ("left arm", 6, 1, ()),
+             ("lower body", 9, 1, (6, 7, 8)))
+
+
+def synthetic_emotion(*, fps: float = 200.0, seconds: float = 8.0, n_sequences: int = 4,
+                      seed: int = 0) -> list[tuple[np.ndarray, list[np.ndarray], int, tuple]]:
+    """Smooth random trajectories (sums of 0.3-2 Hz sinusoids, cm) closed per process."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(int(seconds * fps)) / fps
+    out = []
+    for _, dims, order, observed in PROCESSES:
+        sequences = []
+        for _ in range(n_sequences):
+            freq = rng.uniform(0.3, 2.0, size=(3, dims))
+            phase = rng.uniform(0, 2 * np.pi, size=(3, dims))
+            amp = rng.uniform(2.0, 15.0, size=(3, dims))
+            sequences.append((amp * np.sin(2 * np.pi * freq * t[:, None, None] + phase)).sum(1))
+        closed = close_trajectories(sequences, transition_frames=transition_frames(fps))
+        out.append((closed.frames, list(closed.paths), order, observed))
+    return out
+
+
+def bandai_emotion(style: str = "happy") -> list[tuple[np.ndarray, list[np.ndarray], int, tuple]]:
+    """One emotion of the Bandai set, through the resampling pipeline's own features."""
+    from synthesis.bvh import read_bvh
+    from synthesis.resample import PROCESSES as PIPELINE_PROCESSES
+    from synthesis.resample import closed_features
+
+    motions = [read_bvh(path) for path in sorted(BANDAI.glob(f"*_{style}_*.bvh"))]
+    closed, layout = closed_features(motions)
+    out = []
+    for process in PIPELINE_PROCESSES:
+        columns = layout.columns(process.targets)
+        observed = tuple(layout.columns(process.targets).index(c)
+                         for c in layout.columns(process.observed))
+        out.append((closed.frames[:, columns], list(closed.paths), process.order, observed))
+    return out
+
+
+def run(name: str, data: list, n_frames: int) -> None:
+    models = [lgb_fit(frames, paths, order=order) for frames, paths, order, _ in data]
+    print(f"\n{name}: {models[0].n_states} observed states per process, {n_frames} frames each")
+    print(f"  {'process':<11} {'dims':>4} {'p':>2} {'kd-tree fr/s':>13} {'brute fr/s':>11}"
+          f" {'speed-up':>9}")
+    totals = {"kdtree": 0.0, "brute": 0.0}
+    for (label, dims, order, _), model, (_, _, _, observed) in zip(PROCESSES, models, data,
+                                                                  strict=True):
+        rates = {}
+        for search in ("kdtree", "brute"):
+            start = time.perf_counter()
+            lgb_generate(model, n_frames, rng=1, observed_columns=observed,
+                         neighbour_search=search)
+            elapsed = time.perf_counter() - start
+            totals[search] += elapsed
+            rates[search] = n_frames / elapsed
+        print(f"  {label:<11} {dims:>4} {order:>2} {rates['kdtree']:>13,.0f} "
+              f"{rates['brute']:>11,.0f} {rates['kdtree'] / rates['brute']:>8.1f}x")
+    print(f"  all four processes, {n_frames} frames: kd-tree {totals['kdtree']:.2f} s, "
+          f"brute force {totals['brute']:.2f} s")
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--frames", type=int, default=30_000)
+    args = parser.parse_args()
+    with threadpool_limits(limits=1):
+        if BANDAI.is_dir():
+            try:
+                run("Bandai 'happy' (4 files, 30 fps)", bandai_emotion(), args.frames)
+            except ImportError as exc:  # the pipeline's modules are not all there yet
+                print(f"\nBandai data skipped: {exc}")
+        else:
+            print(f"\n{BANDAI} absent: synthetic data only")
+        run("synthetic emotion (4 x 8 s at 200 fps)", synthetic_emotion(), args.frames)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

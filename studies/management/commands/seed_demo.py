@@ -1,0 +1,87 @@
+"""``python manage.py seed_demo``: the experimenter account and the demo studies (idempotent).
+
+Writes the procedural demo actor's motion database, imports it, builds the ``demo`` study
+(full body vs end-effector trajectories) and the paper's two studies from it, renders their
+clips (in-process without a broker; on the workers with one), launches whatever is ready,
+and prints the links.
+"""
+
+from __future__ import annotations
+
+import os
+import secrets
+from pathlib import Path
+
+from django.conf import settings
+from django.contrib.auth.models import User
+from django.core.management.base import BaseCommand
+
+from studies.models import MotionDatabase, Study
+from studies.services.motion_db import motion_database_import_folder
+from studies.services.paper_studies import demo_study_build, study1_build, study2_build
+from studies.services.stimuli import media_path
+from studies.services.studies import study_launch, study_missing_clips
+
+DEMO_DB = "demo actor"
+ADMIN_USER = "experimenter"
+
+
+class Command(BaseCommand):
+    help = "Create the experimenter account and the demo studies, and print their links."
+
+    def add_arguments(self, parser) -> None:
+        parser.add_argument("--base-url", default=os.environ.get("KINOPSIS_BASE_URL", "http://127.0.0.1:8000"))
+        parser.add_argument("--no-paper", action="store_true", help="only the small demo study")
+        parser.add_argument("--frames", type=int, default=30_000,
+                            help="length of study 2's re-sampled sequences (frames)")
+        parser.add_argument("--repetitions", type=int, default=3, help="takes per clip in the demo database")
+
+    def handle(self, *args, base_url: str, no_paper: bool, frames: int, repetitions: int, **options) -> None:
+        password = self._experimenter()
+        database = self._database(repetitions)
+        studies = [demo_study_build(database=database, target_per_group=20)]
+        if not no_paper:
+            self.stdout.write("building the paper's studies (rendering clips; a minute or two)...")
+            one = study1_build(database=database, target_per_group=20)
+            two = study2_build(database=database, n_frames=frames, target_per_group=20)
+            one.exclusive_with.add(two)
+            studies += [one, two]
+        self.stdout.write("")
+        for study in studies:
+            study.refresh_from_db()
+            missing = study_missing_clips(study=study)
+            if study.status == Study.Status.DRAFT and not missing:
+                study_launch(study=study)
+                study.refresh_from_db()
+            state = study.status if not missing else f"draft ({len(missing)} clip(s) still generating)"
+            self.stdout.write(f"{study.name} [{state}]")
+            self.stdout.write(f"  participant link: {base_url}/s/{study.slug}/")
+            self.stdout.write(f"  MTurk-style link: {base_url}/s/{study.slug}/?workerId=DEMO1&assignmentId=A1&hitId=H1")
+        self.stdout.write("")
+        self.stdout.write(f"admin: {base_url}/admin/  user: {ADMIN_USER}  password: {password}")
+
+    def _experimenter(self) -> str:
+        stored = Path(settings.VAR_DIR) / "experimenter-password.txt"
+        password = os.environ.get("KINOPSIS_ADMIN_PASSWORD")
+        if not password:
+            password = stored.read_text().strip() if stored.exists() else secrets.token_urlsafe(9)
+        user, created = User.objects.get_or_create(username=ADMIN_USER, defaults={"email": "experimenter@localhost"})
+        if created or not user.check_password(password):
+            user.set_password(password)
+        user.is_staff = user.is_superuser = True
+        user.save()
+        stored.parent.mkdir(parents=True, exist_ok=True)
+        stored.write_text(password + "\n")
+        stored.chmod(0o600)
+        return password
+
+    def _database(self, repetitions: int) -> MotionDatabase:
+        from synthesis.demo_actor import write_demo_database
+
+        existing = MotionDatabase.objects.filter(name=DEMO_DB).first()
+        if existing is not None and existing.records.exists():
+            return existing
+        folder = media_path("mocap/demo-actor-source")
+        if not (folder / "metadata.csv").exists():
+            write_demo_database(folder, repetitions=repetitions, seed=0)
+        return motion_database_import_folder(name=DEMO_DB, folder=folder, labels="metadata.csv")

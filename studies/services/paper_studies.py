@@ -1,0 +1,205 @@
+"""Building the paper's two studies from a motion database (see ``studies.designs``)."""
+
+from __future__ import annotations
+
+import numpy as np
+from django.db import transaction
+
+from studies.designs import RecordInfo, study1_sets, study2_records
+from studies.models import Clip, Group, MotionDatabase, MotionRecord, ResampleRun, StimulusJob, Study
+from studies.services import ServiceError
+from studies.services.resampling import candidates_select, run_request
+from studies.services.stimuli import jobs_enqueue, media_path
+
+__all__ = ["study1_build", "study2_build", "study2_finalize", "runs_after_resample", "demo_study_build"]
+
+SIZE = (640, 480)
+STYLE_GROUP = {"stick": "full body", "points": "end-effector trajectories"}
+
+
+def _infos(database: MotionDatabase) -> tuple[list[RecordInfo], dict[int, MotionRecord]]:
+    records = {r.pk: r for r in database.records.all()}
+    infos = [RecordInfo(r.pk, r.actor, r.action, r.emotion, r.repetition) for r in records.values()]
+    return infos, records
+
+
+def _framing(motions, style: str) -> dict:
+    from synthesis import stimulus
+
+    return stimulus.framing_for(motions, style=style, size=SIZE)
+
+
+def _clip(group: Group, *, name: str, emotion: str, record: MotionRecord | None, source: str,
+          representation: str, metadata: dict | None = None) -> Clip:
+    return Clip.objects.create(
+        group=group, name=name, intended_emotion=emotion, actor=record.actor if record else "",
+        sequence=record.action if record else "resampled", source=source,
+        representation=representation, metadata=metadata or {})
+
+
+def _check_labels(study: Study, emotions: set[str]) -> None:
+    unknown = sorted(emotions - set(study.emotion_labels))
+    if unknown:
+        raise ServiceError(f"the database has emotions the study does not offer: {', '.join(unknown)}")
+
+
+@transaction.atomic
+def study1_build(*, database: MotionDatabase, slug: str = "study1-representation",
+                 name: str = "Study 1: representation", n_sets: int = 5, seed: int = 1,
+                 **study_fields) -> Study:
+    """Create study 1 (5 sets x 2 representations = 10 groups) and queue its clips."""
+    from synthesis import stimulus
+
+    existing = Study.objects.filter(slug=slug).first()
+    if existing is not None:
+        return existing
+    infos, records = _infos(database)
+    sets = study1_sets(infos, n_sets=n_sets, rng=np.random.default_rng(seed))
+    study = Study.objects.create(name=name, slug=slug, **study_fields)
+    _check_labels(study, {r.emotion for r in infos})
+    used = sorted({r.id for s in sets for r in s})
+    motions = {pk: stimulus.load(media_path(records[pk].file)) for pk in used}
+    framings = {style: _framing(list(motions.values()), style) for style in STYLE_GROUP}
+    order = 0
+    for k, chosen in enumerate(sets, start=1):
+        for style, label in STYLE_GROUP.items():
+            group = Group.objects.create(study=study, name=f"set {k}: {label}", order=order)
+            order += 1
+            for info in chosen:
+                rec = records[info.id]
+                clip = _clip(group, name=f"{rec.actor} {rec.action} {rec.emotion} ({style})",
+                             emotion=rec.emotion, record=rec, source=Clip.Source.MOCAP,
+                             representation=style)
+                StimulusJob.objects.create(clip=clip, record=rec, params={
+                    "source": "mocap", "style": style, "size": list(SIZE), "framing": framings[style]})
+    jobs_enqueue(study=study)
+    return study
+
+
+@transaction.atomic
+def study2_build(*, database: MotionDatabase, actor: str | None = None, slug: str = "study2-source",
+                 name: str = "Study 2: generation source", seed: int = 2, n_frames: int = 30_000,
+                 selection: str = "automatic", **study_fields) -> Study:
+    """Create study 2 (MoCap / IK / re-sampled, 3 groups of 10) and start its re-sampling.
+
+    The clips are rendered once the re-sampled candidates are selected (automatically, or
+    by two annotators in the admin), so that one framing covers all 30 clips.
+    """
+    existing = Study.objects.filter(slug=slug).first()
+    if existing is not None:
+        return existing
+    infos, records = _infos(database)
+    actor = actor or sorted({r.actor for r in infos})[0]
+    study = Study.objects.create(name=name, slug=slug, **study_fields)
+    emotions = [e for e in study.emotion_labels if any(r.emotion == e for r in infos)]
+    _check_labels(study, {r.emotion for r in infos if r.actor == actor})
+    picked = study2_records(infos, actor=actor, emotions=emotions, rng=np.random.default_rng(seed))
+    groups = {src: Group.objects.create(study=study, name=label, order=i) for i, (src, label) in
+              enumerate([("mocap", "MoCap"), ("ik", "IK reconstruction"), ("resampled", "re-sampled")])}
+    from studies.tasks import resample
+
+    for emotion in emotions:
+        for slot, info in enumerate(picked[emotion]):
+            rec = records[info.id]
+            for src in ("mocap", "ik"):
+                _clip(groups[src], name=f"{rec.actor} {rec.action} {emotion} ({src})", emotion=emotion,
+                      record=rec, source=src, representation="stick", metadata={"record": rec.pk})
+        run = run_request(database=database, actor=actor, emotion=emotion, n_frames=n_frames,
+                          seed=seed * 1000 + emotions.index(emotion))
+        for slot in range(2):
+            _clip(groups["resampled"], name=f"{actor} re-sampled {emotion} {slot + 1}", emotion=emotion,
+                  record=None, source=Clip.Source.RESAMPLED, representation="stick",
+                  metadata={"run": run.pk, "slot": slot, "selection": selection})
+        if run.status != ResampleRun.Status.DONE:
+            transaction.on_commit(lambda pk=run.pk: resample.delay(pk))
+    transaction.on_commit(lambda: runs_after_resample(study=study))
+    return study
+
+
+def runs_after_resample(*, study: Study) -> bool:
+    """Select candidates automatically where asked and finalize the study when all runs are ready."""
+    clips = Clip.objects.filter(group__study=study, source=Clip.Source.RESAMPLED)
+    run_ids = sorted({c.metadata["run"] for c in clips})
+    runs = list(ResampleRun.objects.filter(pk__in=run_ids))
+    if len(runs) != len(run_ids) or any(r.status != ResampleRun.Status.DONE for r in runs):
+        return False
+    automatic = all(c.metadata.get("selection") == "automatic" for c in clips)
+    for run in runs:
+        if not run.candidates.filter(selected=True).exists():
+            if not automatic:
+                return False
+            candidates_select(run=run, method="automatic")
+    study2_finalize(study=study)
+    return True
+
+
+@transaction.atomic
+def study2_finalize(*, study: Study) -> Study:
+    """Attach the selected candidates and queue all 30 renders with one framing."""
+    from synthesis import stimulus
+
+    clips = list(Clip.objects.filter(group__study=study).select_related("group"))
+    if all(hasattr(c, "job") for c in clips):
+        return study
+    motions, sources = [], {}
+    for clip in clips:
+        if clip.source == Clip.Source.RESAMPLED:
+            run = ResampleRun.objects.get(pk=clip.metadata["run"])
+            selected = list(run.candidates.filter(selected=True).order_by("index"))
+            if len(selected) < 2:
+                raise ServiceError(f"{run} has no two selected candidates yet")
+            cand = selected[clip.metadata["slot"]]
+            sources[clip.pk] = ("candidate", cand)
+            long_motion = stimulus.load(media_path(run.output))
+            motions.append(stimulus.segment(long_motion, cand.start_frame, cand.n_frames))
+        else:
+            rec = MotionRecord.objects.get(pk=clip.metadata["record"])
+            sources[clip.pk] = ("record", rec)
+            motions.append(stimulus.load(media_path(rec.file)))
+    framing = _framing(motions, "stick")
+    for clip in clips:
+        if hasattr(clip, "job"):
+            continue
+        kind, obj = sources[clip.pk]
+        params = {"source": clip.source if kind == "record" else "resampled", "style": "stick",
+                  "size": list(SIZE), "framing": framing}
+        StimulusJob.objects.create(clip=clip, params=params,
+                                   record=obj if kind == "record" else None,
+                                   candidate=obj if kind == "candidate" else None)
+    jobs_enqueue(study=study)
+    return study
+
+
+@transaction.atomic
+def demo_study_build(*, database: MotionDatabase, slug: str = "demo", action: str | None = None,
+                     **study_fields) -> Study:
+    """A small two-group study (full body vs end-effector trajectories), one clip per emotion."""
+    from synthesis import stimulus
+
+    existing = Study.objects.filter(slug=slug).first()
+    if existing is not None:
+        return existing
+    study_fields.setdefault("name", "Demo: full body vs end-effector trajectories")
+    study = Study.objects.create(slug=slug, **study_fields)
+    infos, records = _infos(database)
+    actor = sorted({r.actor for r in infos})[0]
+    action = action or sorted({r.action for r in infos})[0]
+    chosen = []
+    for emotion in study.emotion_labels:
+        pool = sorted((r for r in infos if (r.actor, r.action, r.emotion) == (actor, action, emotion)),
+                      key=lambda r: r.repetition)
+        if pool:
+            chosen.append(records[pool[0].id])
+    if len(chosen) < 2:
+        raise ServiceError(f"the database has fewer than two emotions of {actor} {action}")
+    motions = [stimulus.load(media_path(r.file)) for r in chosen]
+    for order, (style, label) in enumerate(STYLE_GROUP.items()):
+        framing = _framing(motions, style)
+        group = Group.objects.create(study=study, name=label, order=order)
+        for rec in chosen:
+            clip = _clip(group, name=f"{rec.action} {rec.emotion} ({style})", emotion=rec.emotion,
+                         record=rec, source=Clip.Source.MOCAP, representation=style)
+            StimulusJob.objects.create(clip=clip, record=rec, params={
+                "source": "mocap", "style": style, "size": list(SIZE), "framing": framing})
+    jobs_enqueue(study=study)
+    return study

@@ -1,0 +1,134 @@
+"""Generating the clips of a study from motion capture (run by Celery tasks).
+
+Every output is keyed by a hash of its inputs (file checksums) and parameters, so a re-run
+finds the finished file; files are written under a temporary name and renamed (done by
+``synthesis.encode``), so a killed worker never leaves a half video under the final name.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+from pathlib import Path
+
+from django.conf import settings
+from django.db import transaction
+from django.utils import timezone
+
+from studies.models import Candidate, Clip, MotionRecord, ResampleRun, StimulusJob, Study
+
+__all__ = [
+    "PIPELINE_VERSION", "job_key", "job_run", "jobs_enqueue", "job_retry", "study_generation_status",
+    "media_path", "file_sha256",
+]
+
+logger = logging.getLogger(__name__)
+PIPELINE_VERSION = "1"  # bump when rendering changes, so keyed outputs are regenerated
+
+
+def media_path(rel: str | Path) -> Path:
+    return Path(settings.MEDIA_ROOT) / rel
+
+
+def file_sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            digest.update(chunk)
+    return digest.hexdigest()
+
+
+def job_key(job: StimulusJob) -> str:
+    """Hash of everything the output depends on."""
+    if job.record_id:
+        source = {"record": job.record.checksum}
+    else:
+        cand = job.candidate
+        source = {"run": cand.run.report.get("checksum", cand.run.output),
+                  "start": cand.start_frame, "n": cand.n_frames}
+    blob = json.dumps({"v": PIPELINE_VERSION, "source": source, "params": job.params}, sort_keys=True)
+    return hashlib.sha256(blob.encode()).hexdigest()
+
+
+def _motion_for(job: StimulusJob):
+    from synthesis import stimulus
+
+    if job.record_id:
+        motion = stimulus.load(media_path(job.record.file))
+        return stimulus.source_motion(motion, job.params.get("source", "mocap"))
+    cand = job.candidate
+    motion = stimulus.load(media_path(cand.run.output))
+    return stimulus.segment(motion, cand.start_frame, cand.n_frames)
+
+
+def job_run(*, job: StimulusJob) -> StimulusJob:
+    """Produce the job's video (or find it finished) and attach it to the clip."""
+    from synthesis import stimulus
+
+    key = job_key(job)
+    rel = Path("stimuli") / key[:2] / f"{key}.webm"
+    out = media_path(rel)
+    poster = out.with_suffix(".png")
+    StimulusJob.objects.filter(pk=job.pk).update(
+        status=StimulusJob.Status.RUNNING, key=key, attempts=job.attempts + 1, error="",
+        updated_at=timezone.now())
+    if not (out.exists() and poster.exists()):
+        out.parent.mkdir(parents=True, exist_ok=True)
+        motion = _motion_for(job)
+        stimulus.render(motion, out, style=job.params.get("style", "stick"),
+                        framing=job.params.get("framing"), size=tuple(job.params.get("size", (640, 480))),
+                        poster=poster)
+    info = stimulus.probe(out)
+    with transaction.atomic():
+        clip = Clip.objects.select_for_update().get(pk=job.clip_id)
+        clip.video.name = str(rel)
+        clip.poster.name = str(rel.with_suffix(".png"))
+        clip.duration_s = info["duration_s"]
+        clip.checksum = file_sha256(out)
+        clip.save(update_fields=["video", "poster", "duration_s", "checksum"])
+        StimulusJob.objects.filter(pk=job.pk).update(status=StimulusJob.Status.DONE, error="",
+                                                     updated_at=timezone.now())
+    job.refresh_from_db()
+    return job
+
+
+def job_fail(*, job_id: int, error: str) -> None:
+    StimulusJob.objects.filter(pk=job_id).update(status=StimulusJob.Status.FAILED, error=error[:4000],
+                                                 updated_at=timezone.now())
+
+
+def jobs_enqueue(*, study: Study, include_failed: bool = True) -> int:
+    """Queue the generation of every clip of ``study`` not yet done; return how many."""
+    from studies.tasks import render_clip
+
+    states = [StimulusJob.Status.QUEUED] + ([StimulusJob.Status.FAILED] if include_failed else [])
+    ids = list(StimulusJob.objects.filter(clip__group__study=study, status__in=states)
+               .values_list("pk", flat=True))
+    StimulusJob.objects.filter(pk__in=ids).update(status=StimulusJob.Status.QUEUED, error="")
+    for pk in ids:
+        transaction.on_commit(lambda pk=pk: render_clip.delay(pk))
+    return len(ids)
+
+
+def job_retry(*, job: StimulusJob) -> None:
+    from studies.tasks import render_clip
+
+    StimulusJob.objects.filter(pk=job.pk).update(status=StimulusJob.Status.QUEUED, error="")
+    transaction.on_commit(lambda: render_clip.delay(job.pk))
+
+
+def study_generation_status(*, study: Study) -> dict[str, int]:
+    """Counts of the study's generation jobs per status (for the admin)."""
+    counts = {s.value: 0 for s in StimulusJob.Status}
+    for status in StimulusJob.objects.filter(clip__group__study=study).values_list("status", flat=True):
+        counts[status] += 1
+    return counts
+
+
+def record_motion_path(record: MotionRecord) -> Path:
+    return media_path(record.file)
+
+
+def candidates_for(run: ResampleRun) -> list[Candidate]:
+    return list(run.candidates.order_by("index"))
