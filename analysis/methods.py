@@ -40,11 +40,14 @@ def exclusion_sentence(result: Any) -> str:
         f"{int((part['group'] == g).sum())} in {result.between} {g}"
         for g in result.groups
     )
+    no_score = int((result.exclusion_log["reason"] == "no score").sum())
+    undefined = (f"; {no_score} participant(s) whose score was undefined were excluded too"
+                 if no_score else "")
     return (
         f"Participants whose agreement score lay outside the Tukey fences of their "
         f"{result.between}, I = [Q1 - {k:g}(Q3 - Q1), Q3 + {k:g}(Q3 - Q1)] (k = {k:g}; "
         f"quartiles computed with the {fence.method} quantile definition), were excluded: "
-        f"{result.n_excluded} of {len(part)} participants ({per_group})."
+        f"{result.n_excluded} of {len(part)} participants ({per_group}){undefined}."
     )
 
 

@@ -22,6 +22,7 @@ from __future__ import annotations
 import base64
 import html
 import math
+import os
 from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
@@ -94,23 +95,31 @@ def write_report(
     }
     for name, table in tables.items():
         paths[name] = out / f"{name}.csv"
-        table.to_csv(paths[name], index=False)
+        _write(paths[name], table.to_csv(index=False).encode("utf-8"))
     methods_text = _methods.methods_paragraph(result, error=error if figures else None)
     paths["methods"] = out / "methods.txt"
-    paths["methods"].write_text(methods_text + "\n", encoding="utf-8")
+    _write(paths["methods"], (methods_text + "\n").encode("utf-8"))
 
     embedded: dict[str, str] = {}
     if figures:
         for stem, fig in _figures.report_figures(result, error=error).items():
-            for fmt, path in _figures.save_figure(fig, out, stem).items():
-                paths[f"{stem}.{fmt}"] = path
-            embedded[stem] = base64.b64encode(paths[f"{stem}.png"].read_bytes()).decode("ascii")
+            for fmt, data in _figures.figure_formats(fig).items():
+                paths[f"{stem}.{fmt}"] = out / f"{stem}.{fmt}"
+                _write(paths[f"{stem}.{fmt}"], data)
+                if fmt == "png":
+                    embedded[stem] = base64.b64encode(data).decode("ascii")
     paths["report"] = out / "report.html"
-    paths["report"].write_text(
-        render_html(result, figures=embedded, methods_text=methods_text, error=error),
-        encoding="utf-8",
-    )
+    page = render_html(result, figures=embedded, methods_text=methods_text, error=error)
+    _write(paths["report"], page.encode("utf-8"))
     return paths
+
+
+def _write(path: Path, data: bytes) -> None:
+    """Write through a temporary file and rename, so a reader (the admin serving the report
+    while a worker rebuilds it) never sees a half-written file."""
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_bytes(data)
+    os.replace(tmp, path)
 
 
 # --------------------------------------------------------------------------- formatting

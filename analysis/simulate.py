@@ -110,8 +110,8 @@ class CrowdModel:
     groups: tuple[str, ...]
     clip_logits: Mapping[str, float]
     clip_emotions: Mapping[str, str]
-    base_logit: float = 0.8
-    diligence_sd: float = 0.5
+    base_logit: float = 1.2
+    diligence_sd: float = 0.3
     rating_sd: float = 0.8
     rating_bias_sd: float = 0.4
     random_clicker_share: float = 0.1

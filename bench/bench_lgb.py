@@ -84,10 +84,10 @@ def run(name: str, data: list, n_frames: int) -> None:
                                                                   strict=True):
         rates = {}
         for search in ("kdtree", "brute"):
-            start = time.perf_counter()
+            start = time.process_time()
             lgb_generate(model, n_frames, rng=1, observed_columns=observed,
                          neighbour_search=search)
-            elapsed = time.perf_counter() - start
+            elapsed = time.process_time() - start
             totals[search] += elapsed
             rates[search] = n_frames / elapsed
         print(f"  {label:<11} {dims:>4} {order:>2} {rates['kdtree']:>13,.0f} "

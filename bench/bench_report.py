@@ -8,14 +8,17 @@ Run: ``.venv/bin/python bench/bench_report.py [--repeat N]``. Simulates a crowd 
   report must pay);
 - ``run_analysis`` (every statistic of the report);
 - ``write_report(figures=False)`` and ``write_report(figures=True)``;
-- the whole report end to end, figures excluded and included (target: under 10 s each).
+- the whole report end to end from the CSV (``run_analysis`` then ``write_report``),
+  figures excluded and included (target: under 10 s each).
 
-Prints one line per step (best of N runs) and exits 0.
+Prints one line per step (best wall time of N runs, and the CPU time of that run: the
+machine is shared, so the load average is printed too) and exits 0.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import tempfile
 import time
@@ -38,13 +41,16 @@ GROUPS = ("original", "synthesized")
 TARGET_S = 10.0
 
 
-def _best(fn, repeat: int) -> tuple[float, object]:
-    best, value = np.inf, None
+def _best(fn, repeat: int) -> tuple[float, float, object]:
+    """(wall, cpu, value) of the fastest of ``repeat`` runs."""
+    best = (np.inf, np.inf, None)
     for _ in range(repeat):
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.process_time()
         value = fn()
-        best = min(best, time.perf_counter() - start)
-    return best, value
+        wall = time.perf_counter() - start
+        if wall < best[0]:
+            best = (wall, time.process_time() - cpu, value)
+    return best
 
 
 def main() -> int:
@@ -57,8 +63,8 @@ def main() -> int:
                              rng=np.random.default_rng(2018))
     frame = sim.responses
     n_participants = frame["participant"].nunique()
-    per_participant = len(frame) / n_participants
-    print(f"data: {n_participants} participants x {per_participant:.0f} responses "
+    print(f"load average: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+    print(f"data: {n_participants} participants x {len(frame) / n_participants:.0f} responses "
           f"= {len(frame)} rows, {len(LABELS)} emotions, {len(GROUPS)} groups")
 
     with tempfile.TemporaryDirectory() as tmp:
@@ -71,26 +77,33 @@ def main() -> int:
             return mixed_anova(m, dv="accuracy", within="intended_emotion", between="group",
                                subject="participant")
 
-        t_base, _ = _best(baseline, args.repeat)
-        t_stats, result = _best(lambda: run_analysis(csv, labels=list(LABELS)), args.repeat)
-        t_tables, _ = _best(lambda: write_report(result, Path(tmp) / "a", figures=False),
-                            args.repeat)
-        t_figs, paths = _best(lambda: write_report(result, Path(tmp) / "b", figures=True),
-                              args.repeat)
-        size_kb = paths["report"].stat().st_size / 1024
+        base = _best(baseline, args.repeat)
+        stats = _best(lambda: run_analysis(csv, labels=list(LABELS)), args.repeat)
+        result = stats[2]
+        tables = _best(lambda: write_report(result, Path(tmp) / "a", figures=False),
+                       args.repeat)
+        full = _best(lambda: write_report(result, Path(tmp) / "b", figures=True), args.repeat)
+        size_kb = full[2]["report"].stat().st_size / 1024
+        n_files = len(full[2])
+        end_tables = _best(lambda: write_report(run_analysis(csv, labels=list(LABELS)),
+                                                Path(tmp) / "c", figures=False), args.repeat)
+        end_full = _best(lambda: write_report(run_analysis(csv, labels=list(LABELS)),
+                                              Path(tmp) / "d", figures=True), args.repeat)
 
-    total_without = t_stats + t_tables
-    total_with = t_stats + t_figs
-    print(f"baseline (load + 1 mixed ANOVA):         {t_base:7.3f} s")
-    print(f"run_analysis (all statistics):           {t_stats:7.3f} s "
-          f"({t_stats / t_base:.1f}x baseline)")
-    print(f"write_report, figures excluded:          {t_tables:7.3f} s")
-    print(f"write_report, figures included:          {t_figs:7.3f} s "
-          f"(report.html {size_kb:.0f} KiB, {len(paths)} files)")
-    print(f"whole report, figures excluded:          {total_without:7.3f} s "
-          f"(target < {TARGET_S:g} s: {'ok' if total_without < TARGET_S else 'MISSED'})")
-    print(f"whole report, figures included:          {total_with:7.3f} s "
-          f"(target < {TARGET_S:g} s: {'ok' if total_with < TARGET_S else 'MISSED'})")
+    rows = [
+        ("baseline: load + 1 mixed ANOVA", base),
+        ("run_analysis: all statistics", stats),
+        ("write_report, figures excluded", tables),
+        ("write_report, figures included", full),
+        ("whole report, figures excluded", end_tables),
+        ("whole report, figures included", end_full),
+    ]
+    for name, (wall, cpu, *_) in rows:
+        line = f"{name:<34} {wall:7.3f} s wall {cpu:7.3f} s cpu {wall / base[0]:6.1f}x baseline"
+        if name.startswith("whole"):
+            line += f"  target < {TARGET_S:g} s: {'ok' if wall < TARGET_S else 'MISSED'}"
+        print(line)
+    print(f"report.html {size_kb:.0f} KiB, {n_files} files written")
     return 0
 
 

@@ -30,9 +30,9 @@ from studies.services import ServiceError
 from studies.services.motion_db import motion_database_import_zip
 from studies.services.mturk import mturk_verify_results
 from studies.services.paper_studies import runs_after_resample, study1_build, study2_build
+from studies.services.reports import report_request
 from studies.services.resampling import candidate_vote, candidates_select
 from studies.services.stimuli import job_retry, study_generation_status
-from studies.services.reports import report_request
 from studies.services.studies import group_close, participant_exclude, study_close, study_launch
 
 
@@ -59,14 +59,30 @@ class StudyAdmin(admin.ModelAdmin):
     filter_horizontal = ("exclusive_with",)
     actions = ["launch", "close", "build_report", "export_csv"]
     # Status changes go through the launch/close actions, which enforce the rules.
-    readonly_fields = ("status", "progress_table", "generation", "participant_link", "launched_at",
-                       "closed_at")
+    readonly_fields = (
+        "status",
+        "progress_table",
+        "generation",
+        "participant_link",
+        "launched_at",
+        "closed_at",
+    )
     fieldsets = (
         (None, {"fields": ("name", "slug", "status", "participant_link", "progress_table", "generation")}),
-        ("Design (frozen once live)", {"fields": (
-            "emotion_labels", ("valence_min", "valence_max"), ("valence_low_label", "valence_high_label"),
-            ("arousal_min", "arousal_max"), ("arousal_low_label", "arousal_high_label"),
-            "repetitions", "target_per_group")}),
+        (
+            "Design (frozen once live)",
+            {
+                "fields": (
+                    "emotion_labels",
+                    ("valence_min", "valence_max"),
+                    ("valence_low_label", "valence_high_label"),
+                    ("arousal_min", "arousal_max"),
+                    ("arousal_low_label", "arousal_high_label"),
+                    "repetitions",
+                    "target_per_group",
+                )
+            },
+        ),
         ("Participants", {"fields": ("instructions", "consent_text", "abandon_after_minutes")}),
         ("Recruitment", {"fields": ("platform", "prolific_completion_code", "exclusive_with")}),
         ("Dates", {"fields": ("launched_at", "closed_at")}),
@@ -83,10 +99,14 @@ class StudyAdmin(admin.ModelAdmin):
 
     def get_urls(self):
         custom = [
-            path("<int:pk>/verify-mturk/", self.admin_site.admin_view(self.verify_mturk_view),
-                 name="studies_study_verify_mturk"),
-            path("<int:pk>/export/", self.admin_site.admin_view(self.export_view),
-                 name="studies_study_export"),
+            path(
+                "<int:pk>/verify-mturk/",
+                self.admin_site.admin_view(self.verify_mturk_view),
+                name="studies_study_verify_mturk",
+            ),
+            path(
+                "<int:pk>/export/", self.admin_site.admin_view(self.export_view), name="studies_study_export"
+            ),
         ]
         return custom + super().get_urls()
 
@@ -110,8 +130,14 @@ class StudyAdmin(admin.ModelAdmin):
             return "-"
         counts = study_generation_status(study=obj)
         url = reverse("admin:studies_stimulusjob_changelist") + f"?clip__group__study__id__exact={obj.pk}"
-        return format_html('{} queued, {} running, {} done, {} failed (<a href="{}">details, retry</a>)',
-                           counts["queued"], counts["running"], counts["done"], counts["failed"], url)
+        return format_html(
+            '{} queued, {} running, {} done, {} failed (<a href="{}">details, retry</a>)',
+            counts["queued"],
+            counts["running"],
+            counts["done"],
+            counts["failed"],
+            url,
+        )
 
     @admin.display(description="participant link")
     def participant_link(self, obj: Study) -> str:
@@ -127,13 +153,42 @@ class StudyAdmin(admin.ModelAdmin):
         rows = study_progress(study=obj)
         head = format_html(
             "<tr>{}</tr>",
-            format_html_join("", "<th>{}</th>", ((h,) for h in (
-                "group", "open", "clips", "started", "active", "completed", "abandoned", "excluded", "target"))),
+            format_html_join(
+                "",
+                "<th>{}</th>",
+                (
+                    (h,)
+                    for h in (
+                        "group",
+                        "open",
+                        "clips",
+                        "started",
+                        "active",
+                        "completed",
+                        "abandoned",
+                        "excluded",
+                        "target",
+                    )
+                ),
+            ),
         )
         body = format_html_join(
-            "", "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
-            ((r["group"], "yes" if r["open"] else "closed", r["clips"], r["started"], r["active"],
-              r["completed"], r["abandoned"], r["excluded"], r["target"]) for r in rows),
+            "",
+            "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
+            (
+                (
+                    r["group"],
+                    "yes" if r["open"] else "closed",
+                    r["clips"],
+                    r["started"],
+                    r["active"],
+                    r["completed"],
+                    r["abandoned"],
+                    r["excluded"],
+                    r["target"],
+                )
+                for r in rows
+            ),
         )
         return format_html("<table>{}{}</table>", head, body)
 
@@ -192,8 +247,13 @@ class StudyAdmin(admin.ModelAdmin):
                     response["X-Kinopsis-Approved"] = str(sum(v.approve for v in verdicts))
                     response["X-Kinopsis-Rejected"] = str(sum(not v.approve for v in verdicts))
                     return response
-        context = {**self.admin_site.each_context(request), "study": study, "form": form,
-                   "opts": self.model._meta, "title": f"Verify MTurk codes: {study}"}
+        context = {
+            **self.admin_site.each_context(request),
+            "study": study,
+            "form": form,
+            "opts": self.model._meta,
+            "title": f"Verify MTurk codes: {study}",
+        }
         return render(request, "admin/studies/study/verify_mturk.html", context)
 
 
@@ -253,8 +313,17 @@ class ParticipantAdmin(admin.ModelAdmin):
 
 @admin.register(Response)
 class ResponseAdmin(admin.ModelAdmin):
-    list_display = ("participant", "clip", "position", "repetition", "chosen_emotion", "valence",
-                    "arousal", "too_fast", "answered_at")
+    list_display = (
+        "participant",
+        "clip",
+        "position",
+        "repetition",
+        "chosen_emotion",
+        "valence",
+        "arousal",
+        "too_fast",
+        "answered_at",
+    )
     list_filter = ("participant__study", "too_fast")
 
     def has_add_permission(self, request) -> bool:
@@ -268,8 +337,17 @@ class ResponseAdmin(admin.ModelAdmin):
 class ReportAdmin(admin.ModelAdmin):
     list_display = ("study", "status", "trigger", "n_participants", "created_at", "finished_at", "view")
     list_filter = ("study", "status")
-    readonly_fields = ("study", "status", "trigger", "html", "directory", "error", "n_participants",
-                       "created_at", "finished_at")
+    readonly_fields = (
+        "study",
+        "status",
+        "trigger",
+        "html",
+        "directory",
+        "error",
+        "n_participants",
+        "created_at",
+        "finished_at",
+    )
     actions = ["rebuild"]
 
     @admin.display(description="report")
@@ -287,8 +365,17 @@ class ReportAdmin(admin.ModelAdmin):
 class StimulusJobAdmin(admin.ModelAdmin):
     list_display = ("clip", "study", "status", "attempts", "short_error", "updated_at")
     list_filter = ("status", "clip__group__study")
-    readonly_fields = ("clip", "record", "candidate", "params", "key", "status", "attempts", "error",
-                       "updated_at")
+    readonly_fields = (
+        "clip",
+        "record",
+        "candidate",
+        "params",
+        "key",
+        "status",
+        "attempts",
+        "error",
+        "updated_at",
+    )
     actions = ["retry"]
 
     @admin.display(description="study")
@@ -325,8 +412,11 @@ class MotionDatabaseAdmin(admin.ModelAdmin):
     actions = ["build_study1", "build_study2"]
 
     def get_urls(self):
-        return [path("import/", self.admin_site.admin_view(self.import_view),
-                     name="studies_motiondatabase_import")] + super().get_urls()
+        return [
+            path(
+                "import/", self.admin_site.admin_view(self.import_view), name="studies_motiondatabase_import"
+            )
+        ] + super().get_urls()
 
     @admin.display(description="records")
     def n_records(self, obj: MotionDatabase) -> int:
@@ -336,15 +426,20 @@ class MotionDatabaseAdmin(admin.ModelAdmin):
         form = MotionImportForm(request.POST or None, request.FILES or None)
         if request.method == "POST" and form.is_valid():
             try:
-                db = motion_database_import_zip(name=form.cleaned_data["name"],
-                                                archive=form.cleaned_data["archive"])
+                db = motion_database_import_zip(
+                    name=form.cleaned_data["name"], archive=form.cleaned_data["archive"]
+                )
             except ValueError as exc:
                 form.add_error("archive", str(exc))
             else:
                 self.message_user(request, f"Imported {db.records.count()} motion files into {db}.")
                 return redirect("admin:studies_motiondatabase_change", db.pk)
-        context = {**self.admin_site.each_context(request), "form": form, "opts": self.model._meta,
-                   "title": "Import a motion database (zip of BVH files + labels.csv)"}
+        context = {
+            **self.admin_site.each_context(request),
+            "form": form,
+            "opts": self.model._meta,
+            "title": "Import a motion database (zip of BVH files + labels.csv)",
+        }
         return render(request, "admin/studies/motiondatabase/import.html", context)
 
     @admin.action(description="Build study 1 (representation) from this database")
@@ -360,8 +455,9 @@ class MotionDatabaseAdmin(admin.ModelAdmin):
     def build_study2(self, request: HttpRequest, queryset) -> None:
         for db in queryset:
             try:
-                study = study2_build(database=db, slug=f"{db.pk}-study2", name=f"Study 2: {db.name}",
-                                     selection="annotators")
+                study = study2_build(
+                    database=db, slug=f"{db.pk}-study2", name=f"Study 2: {db.name}", selection="annotators"
+                )
                 self.message_user(request, f"Built {study}; pick the re-sampled candidates when ready.")
             except (ServiceError, ValueError) as exc:
                 self.message_user(request, f"{db}: {exc}", level=messages.ERROR)
@@ -383,8 +479,17 @@ class CandidateInline(admin.TabularInline):
 class ResampleRunAdmin(admin.ModelAdmin):
     list_display = ("__str__", "status", "n_selected", "updated_at")
     list_filter = ("status", "emotion")
-    readonly_fields = ("database", "actor", "emotion", "n_frames", "seed", "status", "output", "report",
-                       "error")
+    readonly_fields = (
+        "database",
+        "actor",
+        "emotion",
+        "n_frames",
+        "seed",
+        "status",
+        "output",
+        "report",
+        "error",
+    )
     inlines = [CandidateInline]
     actions = ["select_by_annotators", "select_automatically"]
 

@@ -26,13 +26,17 @@ from studies.services.participants import (
 )
 from studies.services.responses import response_as_dict, response_submit
 
-__all__ = ["enrol", "next_trial", "submit", "schema"]
+__all__ = ["enrol", "next_trial", "submit", "schema", "PLATFORM_PARAMS", "platform_ids_from_params"]
 
 _TOKEN = re.compile(r"[A-Za-z0-9_-]+")
-_ID_FIELDS = {
-    "workerId": "worker_id", "assignmentId": "assignment_id", "hitId": "hit_id",
-    "turkSubmitTo": "turk_submit_to", "PROLIFIC_PID": "prolific_pid",
-    "STUDY_ID": "prolific_study_id", "SESSION_ID": "prolific_session_id",
+PLATFORM_PARAMS = {
+    "workerId": "worker_id",
+    "assignmentId": "assignment_id",
+    "hitId": "hit_id",
+    "turkSubmitTo": "turk_submit_to",
+    "PROLIFIC_PID": "prolific_pid",
+    "STUDY_ID": "prolific_study_id",
+    "SESSION_ID": "prolific_session_id",
 }
 
 
@@ -50,9 +54,9 @@ def _json_body(request: HttpRequest) -> dict:
     return data
 
 
-def _platform_ids(data: dict) -> PlatformIds:
+def platform_ids_from_params(data: dict) -> PlatformIds:
     values = {}
-    for key, attr in _ID_FIELDS.items():
+    for key, attr in PLATFORM_PARAMS.items():
         value = data.get(key, "")
         if value is None:
             value = ""
@@ -73,7 +77,8 @@ def trial_payload(trial: Trial, *, request: HttpRequest | None = None) -> dict:
     total = Trial.objects.filter(participant_id=trial.participant_id).count()
     upcoming = (
         Trial.objects.filter(participant_id=trial.participant_id, position__gt=trial.position)
-        .order_by("position").select_related("clip")[:2]
+        .order_by("position")
+        .select_related("clip")[:2]
     )
     return {
         "id": trial.pk,
@@ -109,8 +114,11 @@ def enrol(request: HttpRequest, slug: str) -> JsonResponse:
     try:
         data = _json_body(request)
         participant, created = participant_enrol(
-            study=study, platform_ids=_platform_ids(data), consent=data.get("consent"),
-            age=data.get("age"), gender=data.get("gender") if isinstance(data.get("gender"), str) else "",
+            study=study,
+            platform_ids=platform_ids_from_params(data),
+            consent=data.get("consent"),
+            age=data.get("age"),
+            gender=data.get("gender") if isinstance(data.get("gender"), str) else "",
             user_agent=request.META.get("HTTP_USER_AGENT", ""),
             ip_hash=hash_ip(client_ip(request), secret=settings.SECRET_KEY),
             max_per_ip=getattr(settings, "KINOPSIS_MAX_ENROL_PER_IP", None),

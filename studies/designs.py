@@ -38,8 +38,9 @@ def _one_repetition_each(records: Sequence[RecordInfo]) -> list[RecordInfo]:
     return sorted(best.values(), key=lambda r: (r.emotion, r.actor, r.action))
 
 
-def _set_problems(chosen: list[RecordInfo], emotions: set[str], need_actors: int,
-                  need_actions: int, max_clips: int) -> list[str]:
+def _set_problems(
+    chosen: list[RecordInfo], emotions: set[str], need_actors: int, need_actions: int, max_clips: int
+) -> list[str]:
     problems = []
     if {r.emotion for r in chosen} != emotions:
         problems.append("misses an emotion")
@@ -52,8 +53,14 @@ def _set_problems(chosen: list[RecordInfo], emotions: set[str], need_actors: int
     return problems
 
 
-def study1_sets(records: Sequence[RecordInfo], *, n_sets: int = 5, max_clips: int = 25,
-                rng: np.random.Generator, attempts: int = 500) -> list[list[RecordInfo]]:
+def study1_sets(
+    records: Sequence[RecordInfo],
+    *,
+    n_sets: int = 5,
+    max_clips: int = 25,
+    rng: np.random.Generator,
+    attempts: int = 500,
+) -> list[list[RecordInfo]]:
     """Split one repetition of every actor x action x emotion into ``n_sets`` sets.
 
     Every set holds every emotion and at least two actions and two actors (one, when the
@@ -92,15 +99,24 @@ def study1_sets(records: Sequence[RecordInfo], *, n_sets: int = 5, max_clips: in
             for k, r in enumerate(pool):
                 sets[(start + k) % n_sets].append(r)
             start = (start + len(pool)) % n_sets  # keeps the set sizes within one of each other
-        problems = [f"set {i + 1} {p}" for i, s in enumerate(sets)
-                    for p in _set_problems(s, emotions, need_actors, need_actions, max_clips)]
+        problems = [
+            f"set {i + 1} {p}"
+            for i, s in enumerate(sets)
+            for p in _set_problems(s, emotions, need_actors, need_actions, max_clips)
+        ]
         if not problems:
             return [sorted(s, key=lambda r: r.id) for s in sets]
     raise ValueError("cannot split the records as study 1 requires: " + "; ".join(problems[:3]))
 
 
-def study2_records(records: Sequence[RecordInfo], *, actor: str, emotions: Sequence[str],
-                   per_emotion: int = 2, rng: np.random.Generator) -> dict[str, list[RecordInfo]]:
+def study2_records(
+    records: Sequence[RecordInfo],
+    *,
+    actor: str,
+    emotions: Sequence[str],
+    per_emotion: int = 2,
+    rng: np.random.Generator,
+) -> dict[str, list[RecordInfo]]:
     """Pick ``per_emotion`` records of ``actor`` per emotion, of different actions if possible."""
     mine = [r for r in _one_repetition_each(records) if r.actor == actor]
     if not mine:

@@ -8,8 +8,11 @@ from django.core.validators import MaxValueValidator, MinValueValidator
 from studies.models import Study
 
 GENDER_CHOICES = [
-    ("female", "Female"), ("male", "Male"), ("non-binary", "Non-binary"),
-    ("other", "Other"), ("prefer-not-to-say", "Prefer not to say"),
+    ("female", "Female"),
+    ("male", "Male"),
+    ("non-binary", "Non-binary"),
+    ("other", "Other"),
+    ("prefer-not-to-say", "Prefer not to say"),
 ]
 
 
@@ -38,7 +41,9 @@ class ResponseForm(forms.Form):
 class EnrolForm(forms.Form):
     """Consent and demographics on the participant pages."""
 
-    consent = forms.BooleanField(required=True, label="I have read the information above and agree to take part.")
+    consent = forms.BooleanField(
+        required=True, label="I have read the information above and agree to take part."
+    )
     age = forms.IntegerField(min_value=18, max_value=120)
     gender = forms.ChoiceField(choices=GENDER_CHOICES)
 
@@ -49,4 +54,6 @@ class MTurkResultsForm(forms.Form):
 
 class MotionImportForm(forms.Form):
     name = forms.CharField(max_length=100, label="Database name")
-    archive = forms.FileField(label="Zip of BVH files with labels.csv (file, actor, emotion, action, repetition)")
+    archive = forms.FileField(
+        label="Zip of BVH files with labels.csv (file, actor, emotion, action, repetition)"
+    )

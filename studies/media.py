@@ -67,8 +67,9 @@ def serve_media(request: HttpRequest, path: str) -> HttpResponse:
             response = HttpResponse(status=416)
             response["Content-Range"] = f"bytes */{size}"
             return response
-        response = FileResponse(_RangeFile(full, start, end - start + 1), status=206,
-                                content_type=content_type)
+        response = FileResponse(
+            _RangeFile(full, start, end - start + 1), status=206, content_type=content_type
+        )
         response["Content-Range"] = f"bytes {start}-{end}/{size}"
         response["Content-Length"] = str(end - start + 1)
     else:

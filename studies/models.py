@@ -45,9 +45,17 @@ class Study(models.Model):
 
     # Fields that define the design; they cannot change once participants may see it.
     DESIGN_FIELDS = (
-        "emotion_labels", "valence_min", "valence_max", "valence_low_label",
-        "valence_high_label", "arousal_min", "arousal_max", "arousal_low_label",
-        "arousal_high_label", "repetitions", "target_per_group",
+        "emotion_labels",
+        "valence_min",
+        "valence_max",
+        "valence_low_label",
+        "valence_high_label",
+        "arousal_min",
+        "arousal_max",
+        "arousal_low_label",
+        "arousal_high_label",
+        "repetitions",
+        "target_per_group",
     )
 
     name = models.CharField(max_length=200)
@@ -78,7 +86,9 @@ class Study(models.Model):
         default=60, help_text="An active participant idle this long frees their group slot."
     )
     exclusive_with = models.ManyToManyField(
-        "self", blank=True, symmetrical=True,
+        "self",
+        blank=True,
+        symmetrical=True,
         help_text="A worker who took part in one of these studies cannot take this one.",
     )
     created_at = models.DateTimeField(auto_now_add=True)
@@ -101,9 +111,12 @@ class Study(models.Model):
 
     def clean(self) -> None:
         labels = self.emotion_labels
-        if (not isinstance(labels, list) or len(labels) < 2
-                or not all(isinstance(x, str) and x.strip() for x in labels)
-                or len(set(labels)) != len(labels)):
+        if (
+            not isinstance(labels, list)
+            or len(labels) < 2
+            or not all(isinstance(x, str) and x.strip() for x in labels)
+            or len(set(labels)) != len(labels)
+        ):
             raise ValidationError({"emotion_labels": "Give at least two distinct, non-empty labels."})
         if self.pk and self.status != self.Status.DRAFT:
             stored = Study.objects.filter(pk=self.pk).values(*self.DESIGN_FIELDS).first()
@@ -216,11 +229,13 @@ class Participant(models.Model):
         ordering = ["study", "id"]
         constraints = [
             models.UniqueConstraint(
-                fields=["study", "worker_id"], condition=~Q(worker_id=""),
+                fields=["study", "worker_id"],
+                condition=~Q(worker_id=""),
                 name="one_participant_per_worker",
             ),
             models.UniqueConstraint(
-                fields=["study", "prolific_pid"], condition=~Q(prolific_pid=""),
+                fields=["study", "prolific_pid"],
+                condition=~Q(prolific_pid=""),
                 name="one_participant_per_prolific_pid",
             ),
             models.CheckConstraint(
@@ -372,8 +387,11 @@ class ResampleRun(models.Model):
     updated_at = models.DateTimeField(auto_now=True)
 
     class Meta:
-        constraints = [models.UniqueConstraint(
-            fields=["database", "actor", "emotion", "n_frames", "seed"], name="resample_run_unique")]
+        constraints = [
+            models.UniqueConstraint(
+                fields=["database", "actor", "emotion", "n_frames", "seed"], name="resample_run_unique"
+            )
+        ]
 
     def __str__(self) -> str:
         return f"LGB {self.actor} {self.emotion} ({self.n_frames} frames, seed {self.seed})"
@@ -419,8 +437,11 @@ class StimulusJob(models.Model):
     updated_at = models.DateTimeField(auto_now=True)
 
     class Meta:
-        constraints = [models.CheckConstraint(
-            condition=Q(record__isnull=False) | Q(candidate__isnull=False), name="job_has_a_source")]
+        constraints = [
+            models.CheckConstraint(
+                condition=Q(record__isnull=False) | Q(candidate__isnull=False), name="job_has_a_source"
+            )
+        ]
 
     def __str__(self) -> str:
         return f"job for {self.clip}"

@@ -13,8 +13,7 @@ _ERROR = {
 
 def _errors(*codes: int) -> dict:
     return {
-        str(c): {"description": "error", "content": {"application/json": {"schema": _ERROR}}}
-        for c in codes
+        str(c): {"description": "error", "content": {"application/json": {"schema": _ERROR}}} for c in codes
     }
 
 
@@ -23,9 +22,14 @@ def openapi_schema() -> dict:
     enrol_body = {
         "type": "object",
         "properties": {
-            "workerId": id_string, "assignmentId": id_string, "hitId": id_string,
-            "turkSubmitTo": id_string, "PROLIFIC_PID": id_string, "STUDY_ID": id_string,
-            "SESSION_ID": id_string, "consent": {"type": "boolean"},
+            "workerId": id_string,
+            "assignmentId": id_string,
+            "hitId": id_string,
+            "turkSubmitTo": id_string,
+            "PROLIFIC_PID": id_string,
+            "STUDY_ID": id_string,
+            "SESSION_ID": id_string,
+            "consent": {"type": "boolean"},
             "age": {"type": "integer", "minimum": 18, "maximum": 120},
             "gender": {"type": "string", "maxLength": 40},
         },
@@ -35,18 +39,24 @@ def openapi_schema() -> dict:
         "type": "object",
         "required": ["id", "clip_url", "position", "total", "repetition"],
         "properties": {
-            "id": {"type": "integer"}, "clip_url": {"type": "string"},
-            "poster_url": {"type": ["string", "null"]}, "position": {"type": "integer"},
-            "total": {"type": "integer"}, "repetition": {"type": "integer"},
-            "duration_s": {"type": "number"}, "preload": {"type": "array", "items": {"type": "string"}},
+            "id": {"type": "integer"},
+            "clip_url": {"type": "string"},
+            "poster_url": {"type": ["string", "null"]},
+            "position": {"type": "integer"},
+            "total": {"type": "integer"},
+            "repetition": {"type": "integer"},
+            "duration_s": {"type": "number"},
+            "preload": {"type": "array", "items": {"type": "string"}},
         },
     }
     answer = {
         "type": "object",
         "required": ["emotion", "valence", "arousal", "response_ms", "watched_to_end"],
         "properties": {
-            "emotion": {"type": "string"}, "valence": {"type": "integer"},
-            "arousal": {"type": "integer"}, "response_ms": {"type": "integer", "minimum": 0},
+            "emotion": {"type": "string"},
+            "valence": {"type": "integer"},
+            "arousal": {"type": "integer"},
+            "response_ms": {"type": "integer", "minimum": 0},
             "watched_to_end": {"type": "boolean"},
         },
     }
@@ -59,15 +69,30 @@ def openapi_schema() -> dict:
                 "post": {
                     "operationId": "enrol",
                     "summary": "Enrol a participant (or resume the returning worker).",
-                    "parameters": [{"name": "slug", "in": "path", "required": True,
-                                    "schema": {"type": "string"}}],
-                    "requestBody": {"required": True,
-                                    "content": {"application/json": {"schema": enrol_body}}},
+                    "parameters": [
+                        {"name": "slug", "in": "path", "required": True, "schema": {"type": "string"}}
+                    ],
+                    "requestBody": {
+                        "required": True,
+                        "content": {"application/json": {"schema": enrol_body}},
+                    },
                     "responses": {
-                        "201": {"description": "enrolled", "content": {"application/json": {"schema": {
-                            "type": "object", "required": ["token", "group", "n_trials"],
-                            "properties": {"token": {"type": "string"}, "group": {"type": "string"},
-                                           "n_trials": {"type": "integer"}}}}}},
+                        "201": {
+                            "description": "enrolled",
+                            "content": {
+                                "application/json": {
+                                    "schema": {
+                                        "type": "object",
+                                        "required": ["token", "group", "n_trials"],
+                                        "properties": {
+                                            "token": {"type": "string"},
+                                            "group": {"type": "string"},
+                                            "n_trials": {"type": "integer"},
+                                        },
+                                    }
+                                }
+                            },
+                        },
                         "200": {"description": "the returning participant"},
                         **_errors(400, 403, 404, 409, 429),
                     },
@@ -79,10 +104,21 @@ def openapi_schema() -> dict:
                     "summary": "The next unanswered trial, or the completion code when all are answered.",
                     "parameters": [token],
                     "responses": {
-                        "200": {"description": "next trial or done", "content": {"application/json": {
-                            "schema": {"type": "object", "properties": {
-                                "trial": trial, "done": {"type": "boolean"},
-                                "completion_code": {"type": "string"}}}}}},
+                        "200": {
+                            "description": "next trial or done",
+                            "content": {
+                                "application/json": {
+                                    "schema": {
+                                        "type": "object",
+                                        "properties": {
+                                            "trial": trial,
+                                            "done": {"type": "boolean"},
+                                            "completion_code": {"type": "string"},
+                                        },
+                                    }
+                                }
+                            },
+                        },
                         **_errors(404, 409),
                     },
                 }
@@ -91,10 +127,11 @@ def openapi_schema() -> dict:
                 "post": {
                     "operationId": "submit",
                     "summary": "Answer the current trial (idempotent for the same answer).",
-                    "parameters": [token, {"name": "trial_id", "in": "path", "required": True,
-                                           "schema": {"type": "integer"}}],
-                    "requestBody": {"required": True,
-                                    "content": {"application/json": {"schema": answer}}},
+                    "parameters": [
+                        token,
+                        {"name": "trial_id", "in": "path", "required": True, "schema": {"type": "integer"}},
+                    ],
+                    "requestBody": {"required": True, "content": {"application/json": {"schema": answer}}},
                     "responses": {
                         "201": {"description": "stored"},
                         "200": {"description": "the same answer, already stored"},

@@ -13,10 +13,27 @@ from studies.models import Participant, Response, Study
 __all__ = ["EXPORT_COLUMNS", "response_rows", "write_responses_csv", "responses_frame", "study_progress"]
 
 EXPORT_COLUMNS = [
-    "study", "group", "participant", "age", "gender", "clip", "intended_emotion", "source",
-    "representation", "repetition", "position", "chosen_emotion", "correct", "valence",
-    "arousal", "response_ms", "watched_to_end", "too_fast", "participant_status",
-    "served_at", "answered_at",
+    "study",
+    "group",
+    "participant",
+    "age",
+    "gender",
+    "clip",
+    "intended_emotion",
+    "source",
+    "representation",
+    "repetition",
+    "position",
+    "chosen_emotion",
+    "correct",
+    "valence",
+    "arousal",
+    "response_ms",
+    "watched_to_end",
+    "too_fast",
+    "participant_status",
+    "served_at",
+    "answered_at",
 ]
 
 
@@ -71,8 +88,9 @@ def responses_frame(*, study: Study, include_excluded: bool = False):
     """Return the tidy export as a pandas DataFrame (the analysis library's input)."""
     import pandas as pd
 
-    return pd.DataFrame(list(response_rows(study=study, include_excluded=include_excluded)),
-                        columns=EXPORT_COLUMNS)
+    return pd.DataFrame(
+        list(response_rows(study=study, include_excluded=include_excluded)), columns=EXPORT_COLUMNS
+    )
 
 
 def study_progress(*, study: Study) -> list[dict]:
@@ -88,9 +106,15 @@ def study_progress(*, study: Study) -> list[dict]:
     )
     return [
         {
-            "group": g.name, "open": g.is_open, "started": g.started, "active": g.active,
-            "completed": g.completed, "abandoned": g.abandoned, "excluded": g.excluded,
-            "target": study.target_per_group, "clips": g.n_clips,
+            "group": g.name,
+            "open": g.is_open,
+            "started": g.started,
+            "active": g.active,
+            "completed": g.completed,
+            "abandoned": g.abandoned,
+            "excluded": g.excluded,
+            "target": study.target_per_group,
+            "clips": g.n_clips,
         }
         for g in rows
     ]

@@ -19,8 +19,15 @@ from studies.services.reports import report_build
 
 logger = logging.getLogger(__name__)
 TRANSIENT = (OperationalError, InterfaceError, ConnectionError, TimeoutError)
-_HEAVY = dict(acks_late=True, reject_on_worker_lost=True, autoretry_for=TRANSIENT,
-              retry_backoff=5, retry_backoff_max=300, retry_jitter=True, max_retries=5)
+_HEAVY = dict(
+    acks_late=True,
+    reject_on_worker_lost=True,
+    autoretry_for=TRANSIENT,
+    retry_backoff=5,
+    retry_backoff_max=300,
+    retry_jitter=True,
+    max_retries=5,
+)
 
 
 @shared_task(name="kinopsis.reports.build", soft_time_limit=600, time_limit=660, **_HEAVY)
@@ -63,8 +70,9 @@ def resample(run_id: int) -> str:
         raise
     except Exception as exc:
         logger.exception("re-sampling run %s failed", run_id)
-        ResampleRun.objects.filter(pk=run_id).update(status=ResampleRun.Status.FAILED,
-                                                     error=f"{type(exc).__name__}: {exc}"[:4000])
+        ResampleRun.objects.filter(pk=run_id).update(
+            status=ResampleRun.Status.FAILED, error=f"{type(exc).__name__}: {exc}"[:4000]
+        )
         return ""
     from studies.models import Study
     from studies.services.paper_studies import runs_after_resample

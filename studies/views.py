@@ -14,13 +14,16 @@ from django.shortcuts import get_object_or_404, redirect, render
 from django.urls import reverse
 from django.views.decorators.http import require_GET, require_POST
 
-from studies.api import _ID_FIELDS as PLATFORM_PARAMS
-from studies.api import _platform_ids as platform_ids_from_params
-from studies.api import done_payload
+from studies.api import PLATFORM_PARAMS, done_payload, platform_ids_from_params
 from studies.forms import EnrolForm
 from studies.models import Participant, Study
 from studies.services import ServiceError
-from studies.services.participants import PlatformIds, hash_ip, participant_enrol
+from studies.services.participants import (
+    PlatformIds,
+    hash_ip,
+    participant_admission,
+    participant_enrol,
+)
 
 __all__ = ["home", "landing", "start", "session", "done"]
 
@@ -42,21 +45,11 @@ def _refusal(request: HttpRequest, study: Study | None, error: ServiceError) -> 
 def _probe_returning(
     study: Study, platform_ids: PlatformIds
 ) -> tuple[Participant | None, ServiceError | None]:
-    """Ask the enrolment service whether this visitor resumes, is refused, or may enrol.
-
-    ``participant_enrol`` checks, in this order: a returning worker (resumed, whatever the
-    answers), a worker of a mutually exclusive study, a study not live, then consent. So a
-    call without consent returns the returning participant, or raises the refusal the
-    visitor would meet, or raises ``no_consent``: the visitor may go on to the consent form.
-    This keeps the rules in the service instead of repeating them here.
-    """
+    """Ask the admission service whether this visitor resumes, is refused, or may enrol."""
     try:
-        participant, _created = participant_enrol(
-            study=study, platform_ids=platform_ids, consent=False, age=None, gender=""
-        )
+        return participant_admission(study=study, platform_ids=platform_ids), None
     except ServiceError as exc:
-        return None, (None if exc.code == "no_consent" else exc)
-    return participant, None
+        return None, exc
 
 
 def _ranges(study: Study) -> dict[str, list[int]]:

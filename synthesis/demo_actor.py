@@ -17,7 +17,7 @@ emotion       tempo  amplitude  expansiveness  head / trunk        quality
 happiness     1.25   1.35       +12 deg arms   up -8 / back -6     smooth
 relaxedness   0.85   0.95       +4 deg         slight forward      smoothest, loose
 sadness       0.72   0.60       -6 deg         down +20 / +14      smooth, shoulders drop
-stress        1.30   0.85       -7 deg         +4 / +5             tremor 8-12 Hz, irregular
+stress        1.30   0.85       -9 deg         +4 / +5             tremor 8-12 Hz, irregular
                                                                    timing, raised shoulders
 ============  =====  =========  =============  ==================  ========================
 

@@ -63,16 +63,19 @@ def motion_features(points: Mapping[str, np.ndarray], *, frame_time: float, up_a
     velocity = np.diff(moving, axis=1) / frame_time
     acceleration = np.diff(velocity, axis=1) / frame_time
     hands = np.stack([points["hand_l"], points["hand_r"]]) - pelvis
-    return np.array([
-        np.linalg.norm(velocity, axis=-1).mean() / height,
-        np.percentile(np.linalg.norm(acceleration, axis=-1), 90) / height,
-        np.linalg.norm(hands, axis=-1).mean() / height,
-        (head[:, up_axis] - pelvis[:, up_axis]).mean() / height,
-    ])
+    return np.array(
+        [
+            np.linalg.norm(velocity, axis=-1).mean() / height,
+            np.percentile(np.linalg.norm(acceleration, axis=-1), 90) / height,
+            np.linalg.norm(hands, axis=-1).mean() / height,
+            (head[:, up_axis] - pelvis[:, up_axis]).mean() / height,
+        ]
+    )
 
 
-def expressiveness_scores(candidates: np.ndarray, observed: Mapping[str, np.ndarray], *,
-                          emotion: str) -> np.ndarray:
+def expressiveness_scores(
+    candidates: np.ndarray, observed: Mapping[str, np.ndarray], *, emotion: str
+) -> np.ndarray:
     """Score candidate segments of ``emotion`` against the observed segments of every emotion.
 
     Parameters

@@ -64,162 +64,148 @@ _STANDING_GUESS = {"shoulder": {"z": -75.0}, "elbow": {"x": 15.0}, "knee": {"x":
 
 @dataclass(frozen=True, eq=False)
 class ChainSolver:
-    """The kinematics of one chain, precomputed for batched solving.
+    """The kinematics of one chain, or of the two sides of a limb solved as one batch.
+
+    All per-joint constants carry a leading *group* axis ``G`` (1, or 2 for a left and a
+    right limb of the same topology), so a batch mixes postures of both sides.
 
     Parameters
     ----------
-    name : str
-        One of ``torso, leg_l, leg_r, arm_l, arm_r``.
-    specs : tuple of JointSpec
+    names : tuple of str, length G
+        Chain names (``torso``; ``arm_l, arm_r``; ``leg_l, leg_r``).
+    specs : tuple of tuple of JointSpec, (G, S)
         Controlled joints, root to tip.
-    base : int
-        Skeleton joint whose global frame carries the chain (parent of the first path
-        joint).
-    path : tuple of int
+    bases : int array of shape (G,)
+        Skeleton joint whose global frame carries each chain.
+    paths : int array of shape (G, P)
         Skeleton joints from the base's child to the targets, parents first.
     path_parent : int array of shape (P,)
-        Position in ``path`` of each joint's parent, ``-1`` for the base.
+        Position in the path of each joint's parent, ``-1`` for the base.
     path_spec : int array of shape (P,)
         Position in ``specs`` of each path joint, ``-1`` for a joint the chain does not move.
-    targets : tuple of str
-        Target names; ``target_path`` their joints' positions in ``path``, ``weights`` (T,).
-    slices : tuple of slice
-        Columns of each spec in the chain's angle vector (length ``n``).
-    lower, upper : arrays of shape (n,), radians
-    moves : array of shape (len(specs), T)
+    targets : tuple of tuple of str, (G, T)
+        Target names; ``target_path`` (T,) their positions in the path, ``weights`` (T,).
+    dof_axes : tuple of tuple of int, length S
+        For each controlled joint, the index of each angle in ``(x, z, twist)``.
+    slices : tuple of slice, length S
+        Columns of each controlled joint in the angle vector (length ``n``).
+    lower, upper, standing : arrays of shape (G, n), radians
+        Limits, and the standing posture that starts the first frame and that the
+        posture prior pulls towards.
+    frames, axes_t, offsets : arrays (G, P, 3, 3), (G, P, 3, 3), (G, P, 3)
+        ``N_j A_j``, ``A_j^T`` and the rest offset of each path joint.
+    moves : array of shape (S, T)
         1.0 where a controlled joint moves a target.
     """
 
-    name: str
-    specs: tuple[JointSpec, ...]
-    base: int
-    path: tuple[int, ...]
+    names: tuple[str, ...]
+    specs: tuple[tuple[JointSpec, ...], ...]
+    bases: np.ndarray
+    paths: np.ndarray
     path_parent: np.ndarray
     path_spec: np.ndarray
-    targets: tuple[str, ...]
+    targets: tuple[tuple[str, ...], ...]
     target_path: np.ndarray
     weights: np.ndarray
+    dof_axes: tuple[tuple[int, ...], ...]
     slices: tuple[slice, ...]
     lower: np.ndarray
     upper: np.ndarray
+    standing: np.ndarray
+    frames: np.ndarray
+    axes_t: np.ndarray
+    offsets: np.ndarray
     moves: np.ndarray
 
     @property
     def n(self) -> int:
-        return int(self.lower.size)
-
-    def start(self) -> np.ndarray:
-        """Standing guess for the first frame, shape (n,), radians, inside the limits."""
-        theta = np.zeros(self.n)
-        for spec, sl in zip(self.specs, self.slices, strict=True):
-            guess = _STANDING_GUESS.get(spec.kind, {})
-            for k, dof in enumerate(spec.dofs):
-                value = np.radians(guess.get(dof, 0.0))
-                theta[sl.start + k] = -value if spec.role.endswith("_r") and dof != "x" else value
-        return np.clip(theta, self.lower, self.upper)
+        return int(self.lower.shape[1])
 
 
-def chain_solvers(model: BodyModel) -> dict[str, ChainSolver]:
-    """Precompute the :class:`ChainSolver` of each chain of ``model``."""
+def _standing(specs: tuple[JointSpec, ...], lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    theta = []
+    for spec in specs:
+        guess = _STANDING_GUESS.get(spec.kind, {})
+        for dof in spec.dofs:
+            value = np.radians(guess.get(dof, 0.0))
+            theta.append(-value if spec.role.endswith("_r") and dof != "x" else value)
+    return np.clip(np.array(theta), lower, upper)
+
+
+def _single_solver(model: BodyModel, name: str) -> dict:
+    """The fields of a one-chain :class:`ChainSolver`, per-joint arrays without group axis."""
     skeleton = model.skeleton
-    out = {}
-    for name, specs in model.chains.items():
-        target_joints = [model.roles[t] for t in TARGET_WEIGHTS[name]]
-        base = int(skeleton.parents[specs[0].joint])
-        members: set[int] = set()
-        for t in target_joints:
-            j = t
-            while j != base:
-                if j < 0:
-                    raise ValueError(f"target joint {skeleton.names[t]!r} is not below the "
-                                     f"chain {name!r}")
-                members.add(j)
-                j = int(skeleton.parents[j])
-        path = tuple(sorted(members))  # parents precede children in a skeleton
-        pos = {j: i for i, j in enumerate(path)}
-        spec_pos = {spec.joint: i for i, spec in enumerate(specs)}
-        path_parent = np.array([pos.get(int(skeleton.parents[j]), -1) for j in path])
-        target_path = np.array([pos[t] for t in target_joints])
-        sizes = [len(spec.dofs) for spec in specs]
-        starts = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
-        out[name] = ChainSolver(
-            name=name, specs=specs, base=base, path=path,
-            path_parent=path_parent,
-            path_spec=np.array([spec_pos.get(j, -1) for j in path]),
-            targets=tuple(TARGET_WEIGHTS[name]),
-            target_path=target_path,
-            weights=np.array(list(TARGET_WEIGHTS[name].values())),
-            slices=tuple(slice(int(a), int(b)) for a, b in zip(starts[:-1], starts[1:],
-                                                               strict=True)),
-            lower=np.concatenate([s.lower for s in specs]),
-            upper=np.concatenate([s.upper for s in specs]),
-            moves=np.array([_moves(path, path_parent, target_path, spec.joint)
-                            for spec in specs]),
-        )
-    return out
+    specs = model.chains[name]
+    target_joints = [model.roles[t] for t in TARGET_WEIGHTS[name]]
+    base = int(skeleton.parents[specs[0].joint])
+    members: set[int] = set()
+    for t in target_joints:
+        j = t
+        while j != base:
+            if j < 0:
+                raise ValueError(f"target joint {skeleton.names[t]!r} is not below chain {name!r}")
+            members.add(j)
+            j = int(skeleton.parents[j])
+    path = tuple(sorted(members))  # parents precede children in a skeleton
+    pos = {j: i for i, j in enumerate(path)}
+    spec_pos = {spec.joint: i for i, spec in enumerate(specs)}
+    path_parent = np.array([pos.get(int(skeleton.parents[j]), -1) for j in path])
+    target_path = np.array([pos[t] for t in target_joints])
+    sizes = np.array([len(spec.dofs) for spec in specs])
+    starts = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
+    lower = np.concatenate([sp.lower for sp in specs])
+    upper = np.concatenate([sp.upper for sp in specs])
+    return dict(
+        specs=specs, base=base, path=np.array(path), path_parent=path_parent,
+        path_spec=np.array([spec_pos.get(j, -1) for j in path]),
+        targets=tuple(TARGET_WEIGHTS[name]), target_path=target_path,
+        weights=np.array(list(TARGET_WEIGHTS[name].values())),
+        dof_axes=tuple(tuple(DOF_NAMES.index(d) for d in sp.dofs) for sp in specs),
+        slices=tuple(slice(int(a), int(b)) for a, b in zip(starts[:-1], starts[1:], strict=True)),
+        lower=lower, upper=upper, standing=_standing(specs, lower, upper),
+        frames=model.neutral[list(path)] @ model.axes[list(path)],
+        axes_t=np.swapaxes(model.axes[list(path)], -1, -2),
+        offsets=model.skeleton.offsets[list(path)],
+        moves=np.array([_moves(path, path_parent, target_path, sp.joint) for sp in specs]),
+    )
 
 
-# --------------------------------------------------------------------------- kinematics
-def _chain_fk(model: BodyModel, chain: ChainSolver, theta: np.ndarray, base_r: np.ndarray,
-              base_p: np.ndarray, fixed: np.ndarray) -> tuple[np.ndarray, list, np.ndarray]:
-    """Positions of a chain's path joints and what the Jacobian needs.
+def _group(parts: list[tuple[str, dict]]) -> ChainSolver:
+    first = parts[0][1]
+    for _, other in parts[1:]:
+        same = (len(other["path"]) == len(first["path"])
+                and np.array_equal(other["path_parent"], first["path_parent"])
+                and np.array_equal(other["path_spec"], first["path_spec"])
+                and np.array_equal(other["target_path"], first["target_path"])
+                and other["dof_axes"] == first["dof_axes"])
+        if not same:
+            raise ValueError("the two sides differ in topology")
+    stack = {key: np.stack([p[key] for _, p in parts])
+             for key in ("lower", "upper", "standing", "frames", "axes_t", "offsets")}
+    return ChainSolver(
+        names=tuple(name for name, _ in parts), specs=tuple(p["specs"] for _, p in parts),
+        bases=np.array([p["base"] for _, p in parts]), paths=np.stack([p["path"] for _, p in parts]),
+        path_parent=first["path_parent"], path_spec=first["path_spec"],
+        targets=tuple(p["targets"] for _, p in parts), target_path=first["target_path"],
+        weights=first["weights"], dof_axes=first["dof_axes"], slices=first["slices"],
+        moves=first["moves"], **stack)
 
-    theta (B, n), base_r (B, 3, 3), base_p (B, 3), fixed (B, P, 3, 3) local rotations of the
-    path joints the chain does not move. Returns positions (B, P, 3), per spec
-    ``(frame F = G_parent N A, swing matrix exp(s), swing vector s)``, and the deviations
-    (B, len(specs), 3, 3).
+
+def chain_solvers(model: BodyModel) -> list[ChainSolver]:
+    """The chains of ``model`` as solvers, in solving order (the torso before the arms).
+
+    The left and right arm (and leg) share one solver when their topology matches, so
+    both sides go through the same batched algebra.
     """
-    offsets = model.skeleton.offsets
-    n_path = len(chain.path)
-    rot = [None] * n_path
-    pos = np.empty((theta.shape[0], n_path, 3))
-    per_spec: list = [None] * len(chain.specs)
-    devs = np.empty((theta.shape[0], len(chain.specs), 3, 3))
-    for i, j in enumerate(chain.path):
-        k = chain.path_parent[i]
-        parent_r = base_r if k < 0 else rot[k]
-        parent_p = base_p if k < 0 else pos[:, k]
-        pos[:, i] = parent_p + parent_r @ offsets[j]
-        s = chain.path_spec[i]
-        if s < 0:
-            rot[i] = parent_r @ fixed[:, i]
-            continue
-        spec = chain.specs[s]
-        angles = theta[:, chain.slices[s]]
-        full = np.zeros((theta.shape[0], 3))
-        for c, dof in enumerate(spec.dofs):
-            full[:, DOF_NAMES.index(dof)] = angles[:, c]
-        swing_vec = np.stack([full[:, 0], np.zeros(len(full)), full[:, 1]], axis=-1)
-        swing = rotation_exp(swing_vec)
-        dev = swing if "twist" not in spec.dofs else deviation_from_angles(angles, spec.dofs)
-        frame = parent_r @ (model.neutral[j] @ model.axes[j])
-        rot[i] = frame @ dev @ model.axes[j].T
-        per_spec[s] = (frame, swing, swing_vec)
-        devs[:, s] = dev
-    return pos, per_spec, devs
-
-
-def _jacobian(chain: ChainSolver, pos: np.ndarray, per_spec: list) -> np.ndarray:
-    """Weighted position Jacobian, shape (B, 3 T, n)."""
-    b = pos.shape[0]
-    target_pos = pos[:, chain.target_path]  # (B, T, 3)
-    jac = np.zeros((b, len(chain.targets), 3, chain.n))
-    path_index = {j: i for i, j in enumerate(chain.path)}
-    for s, spec in enumerate(chain.specs):
-        frame, swing, swing_vec = per_spec[s]
-        axes = []
-        if "x" in spec.dofs or "z" in spec.dofs:
-            jl = frame @ left_jacobian(swing_vec)
-            axes += [jl[:, :, _SWING_AXIS[d]] for d in spec.dofs if d != "twist"]
-        if "twist" in spec.dofs:
-            axes.append((frame @ swing)[:, :, 1])
-        lever = target_pos - pos[:, path_index[spec.joint]][:, None, :]  # (B, T, 3)
-        below = chain.moves[s]
-        for c, omega in enumerate(axes):
-            col = chain.slices[s].start + c
-            jac[:, :, :, col] = np.cross(omega[:, None, :], lever) * below[None, :, None]
-    jac *= chain.weights[None, :, None, None]
-    return jac.reshape(b, -1, chain.n)
+    singles = {name: _single_solver(model, name) for name in TARGET_WEIGHTS}
+    solvers = [_group([("torso", singles["torso"])])]
+    for limb in ("arm", "leg"):
+        pair = [(f"{limb}_l", singles[f"{limb}_l"]), (f"{limb}_r", singles[f"{limb}_r"])]
+        try:
+            solvers.append(_group(pair))
+        except ValueError:
+            solvers.extend(_group([part]) for part in pair)
+    return solvers
 
 
 def _moves(path: tuple[int, ...], parents: np.ndarray, target_path: np.ndarray,
@@ -236,94 +222,179 @@ def _moves(path: tuple[int, ...], parents: np.ndarray, target_path: np.ndarray,
     return out
 
 
+# --------------------------------------------------------------------------- kinematics
+def _rot_y(t: np.ndarray) -> np.ndarray:
+    c, s = np.cos(t), np.sin(t)
+    out = np.zeros(t.shape + (3, 3))
+    out[..., 0, 0], out[..., 0, 2], out[..., 1, 1], out[..., 2, 0], out[..., 2, 2] = c, s, 1, -s, c
+    return out
+
+
+def _chain_fk(chain: ChainSolver, theta: np.ndarray, group: np.ndarray, base_r: np.ndarray,
+              base_p: np.ndarray, fixed: np.ndarray, *, jacobian: bool):
+    """Target positions (B, T, 3) of a batch of chain postures, and their Jacobian.
+
+    theta (B, n) angles, group (B,) index into the chain's groups, base_r (B, 3, 3) and
+    base_p (B, 3) the base frame, fixed (B, P, 3, 3) local rotations of the path joints the
+    chain does not move. The Jacobian (B, 3 T, n) is weighted like the residual; the
+    deviations (B, S, 3, 3) come third.
+    """
+    b = len(theta)
+    frames, axes_t, offsets = chain.frames[group], chain.axes_t[group], chain.offsets[group]
+    rot = [None] * len(chain.path_parent)
+    pos = [None] * len(chain.path_parent)
+    saved = []
+    devs = np.empty((b, len(chain.slices), 3, 3))
+    for i, k in enumerate(chain.path_parent):
+        parent_r = base_r if k < 0 else rot[k]
+        parent_p = base_p if k < 0 else pos[k]
+        pos[i] = parent_p + np.einsum("bij,bj->bi", parent_r, offsets[:, i])
+        s = chain.path_spec[i]
+        if s < 0:
+            rot[i] = parent_r @ fixed[:, i]
+            continue
+        full = np.zeros((b, 3))
+        full[:, list(chain.dof_axes[s])] = theta[:, chain.slices[s]]
+        swing_vec = np.zeros((b, 3))  # (x, 0, z)
+        swing_vec[:, 0], swing_vec[:, 2] = full[:, 0], full[:, 1]
+        swing = rotation_exp(swing_vec)
+        dev = swing @ _rot_y(full[:, 2]) if 2 in chain.dof_axes[s] else swing
+        frame = parent_r @ frames[:, i]
+        rot[i] = frame @ dev @ axes_t[:, i]
+        devs[:, s] = dev
+        saved.append((s, i, frame, swing, swing_vec))
+    target_pos = np.stack([pos[t] for t in chain.target_path], axis=1)
+    if not jacobian:
+        return target_pos, None, devs
+    jac = np.zeros((b, len(chain.target_path), 3, chain.n))
+    for s, i, frame, swing, swing_vec in saved:
+        axes = chain.dof_axes[s]
+        omegas = []
+        if 0 in axes or 1 in axes:
+            jl = frame @ left_jacobian(swing_vec)
+            omegas += [jl[:, :, 0 if a == 0 else 2] for a in axes if a != 2]
+        if 2 in axes:
+            omegas.append((frame @ swing)[:, :, 1])
+        lever = (target_pos - pos[i][:, None, :]) * chain.moves[s][None, :, None]
+        for c, omega in enumerate(omegas):
+            jac[:, :, :, chain.slices[s].start + c] = np.cross(omega[:, None, :], lever)
+    jac *= chain.weights[None, :, None, None]
+    return target_pos, jac.reshape(b, -1, chain.n), devs
+
+
 # --------------------------------------------------------------------------- solver
-def _residual(chain: ChainSolver, pos: np.ndarray, targets: np.ndarray) -> np.ndarray:
+def _residual(chain: ChainSolver, target_pos: np.ndarray, goal: np.ndarray) -> np.ndarray:
     """Weighted residual (B, 3 T) of target positions (B, T, 3)."""
-    diff = (targets - pos[:, chain.target_path]) * chain.weights[None, :, None]
-    return diff.reshape(len(pos), -1)
+    return ((goal - target_pos) * chain.weights[None, :, None]).reshape(len(goal), -1)
 
 
-def solve_postures(model: BodyModel, chain: ChainSolver, theta0: np.ndarray,
-                   base_r: np.ndarray, base_p: np.ndarray, targets: np.ndarray,
-                   fixed: np.ndarray, *, max_iter: int, tol: float,
-                   damping: float = 1e-3) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def solve_postures(chain: ChainSolver, theta0: np.ndarray, group: np.ndarray,
+                   base_r: np.ndarray, base_p: np.ndarray, goal: np.ndarray,
+                   fixed: np.ndarray, *, max_iter: int, tol: float, prior: float,
+                   damping: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Levenberg-Marquardt on a batch of postures of one chain, inside the joint limits.
+
+    Minimises ``sum_t w_t^2 |goal_t - p_t(theta)|^2 + mu |theta - standing|^2`` over the
+    limit box, ``mu = prior * L^2`` with ``L`` the batch's mean base-to-target distance.
 
     Parameters
     ----------
-    model : BodyModel
     chain : ChainSolver
     theta0 : array of shape (B, n), radians
-        Starting angles (the warm start), inside the limits.
+        Starting angles (the warm start).
+    group : int array of shape (B,)
+        Which of the chain's groups (sides) each posture belongs to.
     base_r, base_p : arrays of shape (B, 3, 3) and (B, 3)
         Global frame of the chain's base joint (pelvis frame, file unit).
-    targets : array of shape (B, T, 3), file unit
-        Target positions in the same frame, in the order of ``chain.targets``.
+    goal : array of shape (B, T, 3), file unit
+        Target positions in the same frame, in the order of the chain's targets.
     fixed : array of shape (B, P, 3, 3)
         Local rotations of the path joints the chain does not move.
     max_iter : int
         Iterations at most.
     tol : float, file unit
-        A posture is done when every target is within ``tol``.
+        A posture is done when its step moves no target by more than ``tol`` and every
+        target is within ``tol`` (or, for an unreachable target, no step helps).
+    prior : float
+        Weight of the posture prior: it picks, among the postures reaching the targets,
+        the one closest to standing, so the answer hardly depends on the starting point
+        and redundant joints (knee swivel, how the spine shares a bend) stay natural.
     damping : float
-        Initial damping, relative to the squared length scale of the chain.
+        Initial Levenberg damping, relative to ``L^2``.
 
     Returns
     -------
-    theta : array of shape (B, n), radians
+    theta : array of shape (B, n), radians, inside the limits
     error : array of shape (B, T), file unit
         Distance of each target from its goal.
     iterations : int array of shape (B,)
     """
-    theta = np.clip(theta0, chain.lower, chain.upper).copy()
+    lower, upper, standing = chain.lower[group], chain.upper[group], chain.standing[group]
+    theta = np.clip(theta0, lower, upper)
     b = len(theta)
-    pos, per_spec, _ = _chain_fk(model, chain, theta, base_r, base_p, fixed)
-    res = _residual(chain, pos, targets)
-    cost = np.einsum("bi,bi->b", res, res)
-    scale = float(np.mean(np.linalg.norm(targets - base_p[:, None, :], axis=-1))) ** 2 + 1e-12
+    scale = float(np.mean(np.sum((goal - base_p[:, None, :]) ** 2, axis=-1))) + 1e-12
     lam = np.full(b, damping * scale)
+    pos, _, _ = _chain_fk(chain, theta, group, base_r, base_p, fixed, jacobian=False)
+    res = _residual(chain, pos, goal)
+    cost = np.einsum("bi,bi->b", res, res)
     iterations = np.zeros(b, dtype=np.int64)
-    goal = (tol * float(chain.weights.min())) ** 2
-    active = np.flatnonzero(cost > goal)
+    m = res.shape[1]
+    eye_m = np.eye(m)
+    step_tol = tol / np.sqrt(scale)  # radians that move a target by about tol
+    accept = (tol * float(chain.weights.min())) ** 2
+    active = np.arange(b)
     for _ in range(max_iter):
         if active.size == 0:
             break
-        th = theta[active]
-        pos_a, spec_a, _ = _chain_fk(model, chain, th, base_r[active], base_p[active],
-                                     fixed[active])
-        jac = _jacobian(chain, pos_a, spec_a)
-        grad = np.einsum("bij,bi->bj", jac, res[active])
-        # freeze the angles at a limit that the gradient pushes outwards
-        free = ~(((th <= chain.lower + 1e-12) & (grad < 0))
-                 | ((th >= chain.upper - 1e-12) & (grad > 0)))
+        th, g = theta[active], group[active]
+        _, jac, _ = _chain_fk(chain, th, g, base_r[active], base_p[active], fixed[active],
+                              jacobian=True)
+        r = res[active]
+        grad = np.einsum("bij,bi->bj", jac, r)
+        toward = prior * (standing[active] - th)
+        # freeze the angles at a limit that the step would push further out
+        push = grad + toward
+        free = ~(((th <= lower[active] + 1e-12) & (push < 0))
+                 | ((th >= upper[active] - 1e-12) & (push > 0)))
         jac = jac * free[:, None, :]
-        hess = np.einsum("bij,bik->bjk", jac, jac)
-        hess[:, np.arange(chain.n), np.arange(chain.n)] += lam[active, None]
-        step = np.linalg.solve(hess, (grad * free)[..., None])[..., 0]
-        trial = np.clip(th + step, chain.lower, chain.upper)
-        pos_t, _, _ = _chain_fk(model, chain, trial, base_r[active], base_p[active],
-                                fixed[active])
-        res_t = _residual(chain, pos_t, targets[active])
+        toward = toward * free
+        jjt = np.einsum("bij,bkj->bik", jac, jac)
+        # damped least squares for the targets, plus the prior's pull projected onto
+        # the null space of the targets (Liegeois 1977): it never disturbs them
+        task = np.linalg.solve(jjt + lam[active, None, None] * eye_m, r[..., None])[..., 0]
+        pull = np.einsum("bij,bj->bi", jac, toward)
+        pull = np.linalg.solve(jjt + 1e-8 * scale * eye_m, pull[..., None])[..., 0]
+        step = np.einsum("bij,bi->bj", jac, task - pull) + toward
+        trial = np.clip(th + step, lower[active], upper[active])
+        pos_t, _, _ = _chain_fk(chain, trial, g, base_r[active], base_p[active], fixed[active],
+                                jacobian=False)
+        res_t = _residual(chain, pos_t, goal[active])
         cost_t = np.einsum("bi,bi->b", res_t, res_t)
-        better = cost_t < cost[active]
+        better = (cost_t <= cost[active]) | (cost_t <= accept)
         iterations[active] += 1
         good = active[better]
         theta[good], res[good], cost[good] = trial[better], res_t[better], cost_t[better]
-        lam[good] *= 0.3
-        lam[active[~better]] *= 5.0
-        # a posture is done within tol, or once its damping has blown up (no step lowers
-        # the residual any more: a limit or an unreachable target)
-        active = active[(cost[active] > goal) & (lam[active] < 1e8 * scale)]
-    pos, _, _ = _chain_fk(model, chain, theta, base_r, base_p, fixed)
-    error = np.linalg.norm(pos[:, chain.target_path] - targets, axis=-1)
+        lam[good] = np.maximum(lam[good] * 0.2, 1e-9 * scale)
+        lam[active[~better]] *= 10.0
+        moved = np.max(np.abs(trial - th), axis=1)
+        done = ((better & (moved < step_tol) & (cost[active] <= accept))
+                | (lam[active] > 1e6 * scale))
+        active = active[~done]
+    pos, _, _ = _chain_fk(chain, theta, group, base_r, base_p, fixed, jacobian=False)
+    error = np.linalg.norm(pos - goal, axis=-1)
     return theta, error, iterations
 
 
-
-def deviations_of(chain: ChainSolver, theta: np.ndarray) -> np.ndarray:
-    """Deviation rotations (B, len(specs), 3, 3) of a chain's angles (B, n)."""
-    return np.stack([deviation_from_angles(theta[:, sl], spec.dofs)
-                     for spec, sl in zip(chain.specs, chain.slices, strict=True)], axis=1)
+def deviations_of(chain: ChainSolver, theta: np.ndarray, group: np.ndarray) -> np.ndarray:
+    """Deviation rotations (B, S, 3, 3) of a chain's angles (B, n)."""
+    out = np.empty((len(theta), len(chain.slices), 3, 3))
+    for s, sl in enumerate(chain.slices):
+        full = np.zeros((len(theta), 3))
+        full[:, list(chain.dof_axes[s])] = theta[:, sl]
+        swing = rotation_exp(np.stack([full[:, 0], np.zeros(len(full)), full[:, 1]], axis=-1))
+        out[:, s] = swing @ _rot_y(full[:, 2])
+    del group
+    return out
 
 
 def _pelvis_frame_fk(model: BodyModel, local: np.ndarray,
@@ -360,11 +431,11 @@ class PostureSolution:
     ----------
     local : array of shape (F, J, 3, 3)
         BVH local rotations of every joint below the pelvis (the pelvis and its ancestors
-        are identity: the caller places the pelvis).
+        keep ``fixed``: the caller places the pelvis).
     errors : dict of str to array of shape (F,), file unit
         Distance of each target from its goal.
     iterations : int array of shape (F,)
-        LM iterations summed over the chains.
+        LM iterations, summed over the chains.
     angles : dict of str to array of shape (F, n), radians
         The swing-twist angles of each chain, inside its limits.
     """
@@ -375,14 +446,14 @@ class PostureSolution:
     angles: dict[str, np.ndarray]
 
 
-_SWING_AXIS = {"x": 0, "z": 2}  # the swing vector is (x, 0, z)
-_ORDER = ("torso", "arm_l", "arm_r", "leg_l", "leg_r")  # the arms hang from the torso
+def _spec_paths(chain: ChainSolver) -> list[int]:
+    return [int(np.flatnonzero(chain.path_spec == s)[0]) for s in range(len(chain.slices))]
 
 
 def solve_in_pelvis_frame(model: BodyModel, targets: dict[str, np.ndarray], *,
-                          fixed: np.ndarray, batch: int, max_iter: int, first_iter: int,
-                          tol: float) -> PostureSolution:
-    """Solve every chain over all frames, block by block, warm-started.
+                          fixed: np.ndarray, segment: int, max_iter: int, first_iter: int,
+                          tol: float, prior: float) -> PostureSolution:
+    """Solve every chain over all frames, each posture warm-started from the previous one.
 
     Parameters
     ----------
@@ -391,45 +462,70 @@ def solve_in_pelvis_frame(model: BodyModel, targets: dict[str, np.ndarray], *,
         Every target of :data:`TARGET_WEIGHTS`, in the pelvis's local frame.
     fixed : array of shape (J, 3, 3)
         Local rotations of the joints no chain moves.
-    batch : int
-        Frames per block.
+    segment : int
+        Frames per segment (see Notes).
     max_iter, first_iter : int
-        LM iterations at most per block, and for the very first frame.
+        LM iterations at most for a warm-started posture, and for a segment's first one.
     tol : float, file unit
-        Target distance at which a posture is done.
+        Target distance and step size at which a posture is done.
+    prior : float
+        Weight of the standing-posture prior (:func:`solve_postures`).
+
+    Notes
+    -----
+    The recording is cut into segments of ``segment`` frames, solved side by side: first
+    the first frame of every segment, from the standing posture, then the second frame of
+    every segment, each warm-started from the solution of the frame before it, and so on.
+    That is ``segment`` batched solves of ``F / segment`` postures each, every posture
+    but a segment's first started from its predecessor. Thanks to the posture prior a
+    segment's first frame converges to (nearly) the same posture a warm start would have
+    given, so segment joins do not show.
     """
     solvers = chain_solvers(model)
     n_frames = len(next(iter(targets.values())))
     below = _descendants(model)
-    theta = {name: np.empty((n_frames, solvers[name].n)) for name in _ORDER}
-    errors = {t: np.empty(n_frames) for name in _ORDER for t in solvers[name].targets}
+    theta = [np.empty((n_frames, len(c.names), c.n)) for c in solvers]
+    errors = {t: np.empty(n_frames) for c in solvers for names in c.targets for t in names}
     iterations = np.zeros(n_frames, dtype=np.int64)
     local = np.broadcast_to(fixed, (n_frames,) + fixed.shape).copy()
-    warm = {name: solvers[name].start()[None, :] for name in _ORDER}
-    starts = [0, 1] + list(range(1 + batch, n_frames, batch)) if n_frames > 1 else [0]
-    for k, start in enumerate(starts):
-        stop = starts[k + 1] if k + 1 < len(starts) else n_frames
-        frames = slice(start, stop)
-        size = stop - start
-        block_local = local[frames]
-        for name in _ORDER:
-            chain = solvers[name]
-            if name.startswith("arm") or name == "torso" or k == 0:
-                glob_r, glob_p = _pelvis_frame_fk(model, block_local, below)
-            base_r, base_p = glob_r[:, chain.base], glob_p[:, chain.base]
-            goal = np.stack([targets[t][frames] for t in chain.targets], axis=1)
+    starts = np.arange(0, n_frames, max(1, segment))
+    steps = [starts + i for i in range(max(1, segment))]
+    steps = [frames[frames < n_frames] for frames in steps]
+    for step, frames in enumerate(steps):
+        if frames.size == 0:
+            break
+        cold = step == 0
+        block = local[frames]
+        size = len(frames)
+        for c, chain in enumerate(solvers):
+            if c <= 1:  # the torso's base is fixed; the arms hang from the solved torso
+                glob_r, glob_p = _pelvis_frame_fk(model, block, below)
+            groups = len(chain.names)
+            group = np.repeat(np.arange(groups), size)
+            base_r = np.concatenate([glob_r[:, chain.bases[g]] for g in range(groups)])
+            base_p = np.concatenate([glob_p[:, chain.bases[g]] for g in range(groups)])
+            goal = np.concatenate([np.stack([targets[t][frames] for t in chain.targets[g]], 1)
+                                   for g in range(groups)])
+            path_fixed = np.concatenate([block[:, chain.paths[g]] for g in range(groups)])
+            if cold:
+                theta0 = chain.standing[group]
+            else:
+                theta0 = np.concatenate([theta[c][frames - 1, g] for g in range(groups)])
             th, err, its = solve_postures(
-                model, chain, np.repeat(warm[name], size, axis=0), base_r, base_p, goal,
-                block_local[:, list(chain.path)], max_iter=first_iter if k == 0 else max_iter,
-                tol=tol)
-            dev = deviations_of(chain, th)
-            for s, spec in enumerate(chain.specs):
-                j = spec.joint
-                block_local[:, j] = (model.neutral[j] @ model.axes[j]) @ dev[:, s] @ model.axes[j].T
-            theta[name][frames] = th
-            for t, target in enumerate(chain.targets):
-                errors[target][frames] = err[:, t]
-            iterations[frames] += its
-            warm[name] = th[-1:]
-        local[frames] = block_local
-    return PostureSolution(local=local, errors=errors, iterations=iterations, angles=theta)
+                chain, theta0, group, base_r, base_p, goal, path_fixed,
+                max_iter=first_iter if cold else max_iter, tol=tol, prior=prior,
+                damping=1e-2 if cold else 1e-4)
+            dev = deviations_of(chain, th, group)
+            for g in range(groups):
+                rows = slice(g * size, (g + 1) * size)
+                theta[c][frames, g] = th[rows]
+                for t, name in enumerate(chain.targets[g]):
+                    errors[name][frames] = err[rows, t]
+                iterations[frames] += its[rows]
+                for s, i in enumerate(_spec_paths(chain)):
+                    block[:, chain.paths[g, i]] = (chain.frames[g, i] @ dev[rows, s]
+                                                   @ chain.axes_t[g, i])
+        local[frames] = block
+    angles = {name: theta[c][:, g] for c, chain in enumerate(solvers)
+              for g, name in enumerate(chain.names)}
+    return PostureSolution(local=local, errors=errors, iterations=iterations, angles=angles)

@@ -285,6 +285,11 @@ def lgb_generate(
             f"`neighbour_search` must be 'kdtree' or 'brute', got {neighbour_search!r}"
         )
     n_dims, order = model.n_dims, model.order
+    if subdivisions**n_dims >= 2**53:
+        raise ValueError(
+            f"`subdivisions` ** D must stay below 2^53 (cell codes are exact floats), got "
+            f"{subdivisions} ** {n_dims}"
+        )
     observed = np.asarray(observed_columns, dtype=np.int64)
     if observed.size and (observed.min() < 0 or observed.max() >= n_dims):
         raise ValueError(f"`observed_columns` must lie in [0, {n_dims}), got {observed.tolist()}")
@@ -309,14 +314,17 @@ def lgb_generate(
     half_cells = subdivisions / 2.0
     tiny = np.finfo(np.float64).tiny
     ceiling = float(subdivisions - 1)
+    powers = float(subdivisions) ** np.arange(n_dims)
+    ones = np.ones(k_max)
     state = model.states[start].copy()
     k_query = k_max if k_max > 1 else [1]  # an int k of 1 would return scalars
     k_min_query = k_min if k_min > 1 else [1]
     bound = np.nextafter(radius0, np.inf)  # the query's bound is strict, r0 is inclusive
     brute = neighbour_search == "brute"
-    # ufunc reductions called directly: this loop runs once per generated frame, and the
-    # ndarray-method wrappers would cost as much as the arithmetic on ~100 x D numbers.
-    add, maximum, minimum = np.add.reduce, np.maximum.reduce, np.minimum
+    # Ufunc reductions, take() and dot products with ones instead of the ndarray methods:
+    # this loop runs once per generated frame, and the methods' wrappers would cost as much
+    # as the arithmetic on ~100 x D numbers.
+    maximum, minimum = np.maximum.reduce, np.minimum
     for t in range(order, n_frames):
         if brute:
             distances, nearest = _brute_force_query(states, state, k_max)
@@ -336,21 +344,22 @@ def lgb_generate(
             cumulative = np.arange(1.0, k + 1.0)
         drawn = min(int(np.searchsorted(cumulative, uniforms[t] * cumulative[-1], side="right")),
                     k - 1)
-        succ = successors[nearest]
-        deviation = succ - add(succ, axis=0) / k
+        succ = successors.take(nearest, axis=0)
+        deviation = succ - (ones[:k] @ succ) / k
         half_width = maximum(np.abs(deviation), axis=0)
-        # Cell index per dimension in 0 .. subdivisions - 1 over [-half_width, +half_width].
         scale = half_cells / np.maximum(half_width, tiny)
-        cells = minimum(np.floor(deviation * scale + half_cells), ceiling)
-        in_cell = (cells == cells[drawn]).all(axis=1)
-        members = succ[in_cell]
-        frame = add(members, axis=0) / len(members)
+        # Cell index per dimension in 0 .. subdivisions - 1 across [-half_width, half_width],
+        # folded into one exact integer code per successor (a float, < 2^53).
+        codes = minimum(np.floor(deviation * scale + half_cells), ceiling) @ powers
+        members = np.flatnonzero(codes == codes[drawn])
+        n_members = len(members)
+        frame = (ones[:n_members] @ succ.take(members, axis=0)) / n_members
         if observed.size:
             frame[observed] = succ[drawn, observed]
         out[t] = frame
         source[t] = successor_frames[nearest[drawn]]
         neighbours[t] = k
-        cell_sizes[t] = len(members)
+        cell_sizes[t] = n_members
         if order > 1:
             state[n_dims:] = state[:-n_dims].copy()
         state[:n_dims] = frame

@@ -56,8 +56,7 @@ class Skeleton:
             raise ValueError("`parents` must have shape (J,) and `offsets` shape (J, 3)")
         if len(self.channels) != n or len(self.end_sites) != n:
             raise ValueError("`channels` and `end_sites` need one entry per joint")
-        if n and (parents[0] != -1 or np.any(parents[1:] >= np.arange(1, n))
-                  or np.any(parents[1:] < 0)):
+        if n and (parents[0] != -1 or np.any(parents[1:] >= np.arange(1, n)) or np.any(parents[1:] < 0)):
             raise ValueError("joint 0 must be the only root and parents must precede children")
         object.__setattr__(self, "parents", parents)
         object.__setattr__(self, "offsets", offsets)
@@ -117,8 +116,7 @@ class Motion:
         values = np.asarray(self.values, dtype=np.float64)
         if values.ndim != 2 or values.shape[1] != self.skeleton.n_channels:
             raise ValueError(
-                f"`values` must have shape (n_frames, {self.skeleton.n_channels}), "
-                f"got {values.shape}"
+                f"`values` must have shape (n_frames, {self.skeleton.n_channels}), got {values.shape}"
             )
         if not (np.isfinite(self.frame_time) and self.frame_time > 0):
             raise ValueError(f"`frame_time` must be a positive number, got {self.frame_time!r}")

@@ -15,4 +15,3 @@ urlpatterns = [
     re_path(r"^media/(?P<path>.+)$", serve_media, name="media"),
     path("", include("studies.urls")),
 ]
-

@@ -3,8 +3,9 @@
 import django.core.validators
 import django.db.models.deletion
 import django.utils.timezone
-import studies.models
 from django.db import migrations, models
+
+import studies.models
 
 
 class Migration(migrations.Migration):

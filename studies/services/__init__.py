@@ -3,6 +3,7 @@
 Views, forms, admin actions and Celery tasks call these and hold no rules.
 """
 
+
 class ServiceError(Exception):
     """A request the rules refuse; ``status`` is the HTTP status an API answers with."""
 

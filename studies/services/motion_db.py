@@ -59,10 +59,17 @@ def _store(name: str, folder_rel: Path, rows: list[dict]) -> MotionDatabase:
             raise ValueError(f"labels name {row['file']!r}, which is not in the archive")
         motion = read_bvh(path)
         MotionRecord.objects.update_or_create(
-            database=database, file=str(rel),
-            defaults=dict(actor=row["actor"].strip(), emotion=row["emotion"].strip(),
-                          action=row["action"].strip(), repetition=row["repetition"],
-                          fps=motion.fps, n_frames=motion.n_frames, checksum=file_sha256(path)),
+            database=database,
+            file=str(rel),
+            defaults=dict(
+                actor=row["actor"].strip(),
+                emotion=row["emotion"].strip(),
+                action=row["action"].strip(),
+                repetition=row["repetition"],
+                fps=motion.fps,
+                n_frames=motion.n_frames,
+                checksum=file_sha256(path),
+            ),
         )
     return database
 

@@ -28,8 +28,9 @@ class MTurkVerdict:
     reason: str
 
 
-def _verdict(study: Study, row: dict, code_column: str | None,
-             participants: dict[str, Participant]) -> MTurkVerdict:
+def _verdict(
+    study: Study, row: dict, code_column: str | None, participants: dict[str, Participant]
+) -> MTurkVerdict:
     worker, assignment = row.get("WorkerId", "").strip(), row.get("AssignmentId", "").strip()
     code = (row.get(code_column) or "").strip() if code_column else ""
     p = participants.get(worker)

@@ -6,7 +6,15 @@ import numpy as np
 from django.db import transaction
 
 from studies.designs import RecordInfo, study1_sets, study2_records
-from studies.models import Clip, Group, MotionDatabase, MotionRecord, ResampleRun, StimulusJob, Study
+from studies.models import (
+    Clip,
+    Group,
+    MotionDatabase,
+    MotionRecord,
+    ResampleRun,
+    StimulusJob,
+    Study,
+)
 from studies.services import ServiceError
 from studies.services.resampling import candidates_select, run_request
 from studies.services.stimuli import jobs_enqueue, media_path
@@ -29,12 +37,26 @@ def _framing(motions, style: str) -> dict:
     return stimulus.framing_for(motions, style=style, size=SIZE)
 
 
-def _clip(group: Group, *, name: str, emotion: str, record: MotionRecord | None, source: str,
-          representation: str, metadata: dict | None = None) -> Clip:
+def _clip(
+    group: Group,
+    *,
+    name: str,
+    emotion: str,
+    record: MotionRecord | None,
+    source: str,
+    representation: str,
+    metadata: dict | None = None,
+) -> Clip:
     return Clip.objects.create(
-        group=group, name=name, intended_emotion=emotion, actor=record.actor if record else "",
-        sequence=record.action if record else "resampled", source=source,
-        representation=representation, metadata=metadata or {})
+        group=group,
+        name=name,
+        intended_emotion=emotion,
+        actor=record.actor if record else "",
+        sequence=record.action if record else "resampled",
+        source=source,
+        representation=representation,
+        metadata=metadata or {},
+    )
 
 
 def _check_labels(study: Study, emotions: set[str]) -> None:
@@ -44,9 +66,15 @@ def _check_labels(study: Study, emotions: set[str]) -> None:
 
 
 @transaction.atomic
-def study1_build(*, database: MotionDatabase, slug: str = "study1-representation",
-                 name: str = "Study 1: representation", n_sets: int = 5, seed: int = 1,
-                 **study_fields) -> Study:
+def study1_build(
+    *,
+    database: MotionDatabase,
+    slug: str = "study1-representation",
+    name: str = "Study 1: representation",
+    n_sets: int = 5,
+    seed: int = 1,
+    **study_fields,
+) -> Study:
     """Create study 1 (5 sets x 2 representations = 10 groups) and queue its clips."""
     from synthesis import stimulus
 
@@ -67,19 +95,40 @@ def study1_build(*, database: MotionDatabase, slug: str = "study1-representation
             order += 1
             for info in chosen:
                 rec = records[info.id]
-                clip = _clip(group, name=f"{rec.actor} {rec.action} {rec.emotion} ({style})",
-                             emotion=rec.emotion, record=rec, source=Clip.Source.MOCAP,
-                             representation=style)
-                StimulusJob.objects.create(clip=clip, record=rec, params={
-                    "source": "mocap", "style": style, "size": list(SIZE), "framing": framings[style]})
+                clip = _clip(
+                    group,
+                    name=f"{rec.actor} {rec.action} {rec.emotion} ({style})",
+                    emotion=rec.emotion,
+                    record=rec,
+                    source=Clip.Source.MOCAP,
+                    representation=style,
+                )
+                StimulusJob.objects.create(
+                    clip=clip,
+                    record=rec,
+                    params={
+                        "source": "mocap",
+                        "style": style,
+                        "size": list(SIZE),
+                        "framing": framings[style],
+                    },
+                )
     jobs_enqueue(study=study)
     return study
 
 
 @transaction.atomic
-def study2_build(*, database: MotionDatabase, actor: str | None = None, slug: str = "study2-source",
-                 name: str = "Study 2: generation source", seed: int = 2, n_frames: int = 30_000,
-                 selection: str = "automatic", **study_fields) -> Study:
+def study2_build(
+    *,
+    database: MotionDatabase,
+    actor: str | None = None,
+    slug: str = "study2-source",
+    name: str = "Study 2: generation source",
+    seed: int = 2,
+    n_frames: int = 30_000,
+    selection: str = "automatic",
+    **study_fields,
+) -> Study:
     """Create study 2 (MoCap / IK / re-sampled, 3 groups of 10) and start its re-sampling.
 
     The clips are rendered once the re-sampled candidates are selected (automatically, or
@@ -94,22 +143,44 @@ def study2_build(*, database: MotionDatabase, actor: str | None = None, slug: st
     emotions = [e for e in study.emotion_labels if any(r.emotion == e for r in infos)]
     _check_labels(study, {r.emotion for r in infos if r.actor == actor})
     picked = study2_records(infos, actor=actor, emotions=emotions, rng=np.random.default_rng(seed))
-    groups = {src: Group.objects.create(study=study, name=label, order=i) for i, (src, label) in
-              enumerate([("mocap", "MoCap"), ("ik", "IK reconstruction"), ("resampled", "re-sampled")])}
+    groups = {
+        src: Group.objects.create(study=study, name=label, order=i)
+        for i, (src, label) in enumerate(
+            [("mocap", "MoCap"), ("ik", "IK reconstruction"), ("resampled", "re-sampled")]
+        )
+    }
     from studies.tasks import resample
 
     for emotion in emotions:
-        for slot, info in enumerate(picked[emotion]):
+        for info in picked[emotion]:
             rec = records[info.id]
             for src in ("mocap", "ik"):
-                _clip(groups[src], name=f"{rec.actor} {rec.action} {emotion} ({src})", emotion=emotion,
-                      record=rec, source=src, representation="stick", metadata={"record": rec.pk})
-        run = run_request(database=database, actor=actor, emotion=emotion, n_frames=n_frames,
-                          seed=seed * 1000 + emotions.index(emotion))
+                _clip(
+                    groups[src],
+                    name=f"{rec.actor} {rec.action} {emotion} ({src})",
+                    emotion=emotion,
+                    record=rec,
+                    source=src,
+                    representation="stick",
+                    metadata={"record": rec.pk},
+                )
+        run = run_request(
+            database=database,
+            actor=actor,
+            emotion=emotion,
+            n_frames=n_frames,
+            seed=seed * 1000 + emotions.index(emotion),
+        )
         for slot in range(2):
-            _clip(groups["resampled"], name=f"{actor} re-sampled {emotion} {slot + 1}", emotion=emotion,
-                  record=None, source=Clip.Source.RESAMPLED, representation="stick",
-                  metadata={"run": run.pk, "slot": slot, "selection": selection})
+            _clip(
+                groups["resampled"],
+                name=f"{actor} re-sampled {emotion} {slot + 1}",
+                emotion=emotion,
+                record=None,
+                source=Clip.Source.RESAMPLED,
+                representation="stick",
+                metadata={"run": run.pk, "slot": slot, "selection": selection},
+            )
         if run.status != ResampleRun.Status.DONE:
             transaction.on_commit(lambda pk=run.pk: resample.delay(pk))
     transaction.on_commit(lambda: runs_after_resample(study=study))
@@ -161,18 +232,26 @@ def study2_finalize(*, study: Study) -> Study:
         if hasattr(clip, "job"):
             continue
         kind, obj = sources[clip.pk]
-        params = {"source": clip.source if kind == "record" else "resampled", "style": "stick",
-                  "size": list(SIZE), "framing": framing}
-        StimulusJob.objects.create(clip=clip, params=params,
-                                   record=obj if kind == "record" else None,
-                                   candidate=obj if kind == "candidate" else None)
+        params = {
+            "source": clip.source if kind == "record" else "resampled",
+            "style": "stick",
+            "size": list(SIZE),
+            "framing": framing,
+        }
+        StimulusJob.objects.create(
+            clip=clip,
+            params=params,
+            record=obj if kind == "record" else None,
+            candidate=obj if kind == "candidate" else None,
+        )
     jobs_enqueue(study=study)
     return study
 
 
 @transaction.atomic
-def demo_study_build(*, database: MotionDatabase, slug: str = "demo", action: str | None = None,
-                     **study_fields) -> Study:
+def demo_study_build(
+    *, database: MotionDatabase, slug: str = "demo", action: str | None = None, **study_fields
+) -> Study:
     """A small two-group study (full body vs end-effector trajectories), one clip per emotion."""
     from synthesis import stimulus
 
@@ -186,8 +265,10 @@ def demo_study_build(*, database: MotionDatabase, slug: str = "demo", action: st
     action = action or sorted({r.action for r in infos})[0]
     chosen = []
     for emotion in study.emotion_labels:
-        pool = sorted((r for r in infos if (r.actor, r.action, r.emotion) == (actor, action, emotion)),
-                      key=lambda r: r.repetition)
+        pool = sorted(
+            (r for r in infos if (r.actor, r.action, r.emotion) == (actor, action, emotion)),
+            key=lambda r: r.repetition,
+        )
         if pool:
             chosen.append(records[pool[0].id])
     if len(chosen) < 2:
@@ -197,9 +278,18 @@ def demo_study_build(*, database: MotionDatabase, slug: str = "demo", action: st
         framing = _framing(motions, style)
         group = Group.objects.create(study=study, name=label, order=order)
         for rec in chosen:
-            clip = _clip(group, name=f"{rec.action} {rec.emotion} ({style})", emotion=rec.emotion,
-                         record=rec, source=Clip.Source.MOCAP, representation=style)
-            StimulusJob.objects.create(clip=clip, record=rec, params={
-                "source": "mocap", "style": style, "size": list(SIZE), "framing": framing})
+            clip = _clip(
+                group,
+                name=f"{rec.action} {rec.emotion} ({style})",
+                emotion=rec.emotion,
+                record=rec,
+                source=Clip.Source.MOCAP,
+                representation=style,
+            )
+            StimulusJob.objects.create(
+                clip=clip,
+                record=rec,
+                params={"source": "mocap", "style": style, "size": list(SIZE), "framing": framing},
+            )
     jobs_enqueue(study=study)
     return study

@@ -17,8 +17,13 @@ from studies.schedule import trial_plan
 from studies.services import ServiceError
 
 __all__ = [
-    "PlatformIds", "participant_enrol", "participant_next_trial", "participant_completion_code",
-    "participants_mark_abandoned", "hash_ip",
+    "PlatformIds",
+    "participant_admission",
+    "participant_enrol",
+    "participant_next_trial",
+    "participant_completion_code",
+    "participants_mark_abandoned",
+    "hash_ip",
 ]
 
 OCCUPYING = (Participant.Status.ACTIVE, Participant.Status.COMPLETED)
@@ -65,6 +70,59 @@ def _resume(participant: Participant) -> Participant:
     return participant
 
 
+def _check_admission(study: Study, platform_ids: PlatformIds) -> Participant | None:
+    """Return the returning participant, or None for a newcomer who may enrol; refuse otherwise."""
+    lookup = platform_ids.lookup()
+    if lookup is not None:
+        existing = Participant.objects.filter(lookup, study=study).first()
+        if existing is not None:
+            return existing
+        if Participant.objects.filter(lookup, study__in=study.exclusive_with.all()).exists():
+            raise ServiceError(
+                "You have already taken part in a related study, so you cannot take this one. "
+                "Thank you for your interest.",
+                status=403,
+                code="excluded_by_other_study",
+            )
+    if not study.is_live:
+        raise ServiceError("This study is not accepting participants.", status=409, code="not_live")
+    if platform_ids.turk_submit_to and not platform_ids.turk_submit_to.startswith(("https://", "http://")):
+        raise ServiceError("`turkSubmitTo` must be an http(s) URL.", code="bad_id")
+    return None
+
+
+def _open_slots(study: Study) -> tuple[list, dict[int, int]]:
+    groups = list(
+        study.groups.filter(is_open=True).annotate(
+            occupied=Count("participants", filter=Q(participants__status__in=OCCUPYING), distinct=True),
+            n_clips=Count("clips", distinct=True),
+        )
+    )
+    occupancy = {g.pk: g.occupied for g in groups if g.n_clips and g.occupied < study.target_per_group}
+    return groups, occupancy
+
+
+def participant_admission(*, study: Study, platform_ids: PlatformIds) -> Participant | None:
+    """Say, without writing, what a visitor meets: the returning participant, None, or a refusal.
+
+    Returns the existing participant of a returning worker, or None when a newcomer may
+    enrol; raises ServiceError (excluded by another study, not live, full) otherwise.
+    """
+    existing = _check_admission(study, platform_ids)
+    if existing is None:
+        cutoff = timezone.now() - study.abandon_after
+        groups, occupancy = _open_slots(study)
+        if not occupancy:
+            idle = Participant.objects.filter(
+                study=study, status=Participant.Status.ACTIVE, last_activity_at__lt=cutoff
+            ).exists()
+            if not idle:
+                raise ServiceError(
+                    "This study is full. Thank you for your interest.", status=409, code="full"
+                )
+    return existing
+
+
 @transaction.atomic
 def participant_enrol(
     *,
@@ -85,19 +143,9 @@ def participant_enrol(
     """
     rng = rng if rng is not None else np.random.default_rng()
     study = Study.objects.select_for_update().get(pk=study.pk)
-    lookup = platform_ids.lookup()
-    if lookup is not None:
-        existing = Participant.objects.filter(lookup, study=study).first()
-        if existing is not None:
-            return _resume(existing), False
-        if Participant.objects.filter(lookup, study__in=study.exclusive_with.all()).exists():
-            raise ServiceError(
-                "You have already taken part in a related study, so you cannot take this one. "
-                "Thank you for your interest.",
-                status=403, code="excluded_by_other_study",
-            )
-    if not study.is_live:
-        raise ServiceError("This study is not accepting participants.", status=409, code="not_live")
+    existing = _check_admission(study, platform_ids)
+    if existing is not None:
+        return _resume(existing), False
     if consent is not True:
         raise ServiceError("Consent is required to take part.", code="no_consent")
     if not isinstance(age, int) or isinstance(age, bool) or not 18 <= age <= 120:
@@ -110,28 +158,31 @@ def participant_enrol(
             raise ServiceError("Too many enrolments from this address.", status=429, code="rate_limited")
 
     participants_mark_abandoned(study=study)
-    groups = list(
-        study.groups.filter(is_open=True).annotate(
-            occupied=Count("participants", filter=Q(participants__status__in=OCCUPYING)),
-            n_clips=Count("clips", distinct=True),
-        )
-    )
-    occupancy = {g.pk: g.occupied for g in groups if g.n_clips and g.occupied < study.target_per_group}
+    groups, occupancy = _open_slots(study)
     if not occupancy:
         raise ServiceError("This study is full. Thank you for your interest.", status=409, code="full")
     chosen = choose_group(occupancy, rng=rng)
     group = next(g for g in groups if g.pk == chosen)
     seed = int(rng.integers(2**62))
+    lookup = platform_ids.lookup()
     try:
         with transaction.atomic():
             participant = Participant.objects.create(
-                study=study, group=group, consent=True, age=age, gender=gender, seed=seed,
-                worker_id=platform_ids.worker_id[:128], assignment_id=platform_ids.assignment_id[:128],
-                hit_id=platform_ids.hit_id[:128], turk_submit_to=platform_ids.turk_submit_to[:200],
+                study=study,
+                group=group,
+                consent=True,
+                age=age,
+                gender=gender,
+                seed=seed,
+                worker_id=platform_ids.worker_id[:128],
+                assignment_id=platform_ids.assignment_id[:128],
+                hit_id=platform_ids.hit_id[:128],
+                turk_submit_to=platform_ids.turk_submit_to[:200],
                 prolific_pid=platform_ids.prolific_pid[:128],
                 prolific_study_id=platform_ids.prolific_study_id[:128],
                 prolific_session_id=platform_ids.prolific_session_id[:128],
-                user_agent=user_agent[:400], ip_hash=ip_hash,
+                user_agent=user_agent[:400],
+                ip_hash=ip_hash,
             )
     except IntegrityError:
         # Only reachable on engines without row locks: the same worker enrolled meanwhile.

@@ -32,13 +32,17 @@ N_CANDIDATES = 8
 
 def run_request(*, database, actor: str, emotion: str, n_frames: int = 30_000, seed: int = 0) -> ResampleRun:
     run, _ = ResampleRun.objects.get_or_create(
-        database=database, actor=actor, emotion=emotion, n_frames=n_frames, seed=seed)
+        database=database, actor=actor, emotion=emotion, n_frames=n_frames, seed=seed
+    )
     return run
 
 
 def _records(run: ResampleRun) -> list[MotionRecord]:
-    return list(MotionRecord.objects.filter(database=run.database, actor=run.actor, emotion=run.emotion)
-                .order_by("action", "repetition"))
+    return list(
+        MotionRecord.objects.filter(database=run.database, actor=run.actor, emotion=run.emotion).order_by(
+            "action", "repetition"
+        )
+    )
 
 
 def run_execute(*, run: ResampleRun) -> ResampleRun:
@@ -49,30 +53,38 @@ def run_execute(*, run: ResampleRun) -> ResampleRun:
     if not records:
         raise ServiceError(f"no records of {run.actor} {run.emotion}")
     inputs = [r.checksum for r in records]
-    key = hashlib.sha256(json.dumps({"in": inputs, "n": run.n_frames, "seed": run.seed,
-                                     "v": stimulus.RESAMPLE_VERSION}).encode()).hexdigest()
+    key = hashlib.sha256(
+        json.dumps(
+            {"in": inputs, "n": run.n_frames, "seed": run.seed, "v": stimulus.RESAMPLE_VERSION}
+        ).encode()
+    ).hexdigest()
     rel = Path("resampled") / key[:2] / f"{key}.bvh"
     out = media_path(rel)
     ResampleRun.objects.filter(pk=run.pk).update(status=ResampleRun.Status.RUNNING, error="")
     if not out.exists():
         out.parent.mkdir(parents=True, exist_ok=True)
-        report = stimulus.resample_to_bvh([media_path(r.file) for r in records], out,
-                                          n_frames=run.n_frames, seed=run.seed)
+        report = stimulus.resample_to_bvh(
+            [media_path(r.file) for r in records], out, n_frames=run.n_frames, seed=run.seed
+        )
     else:
         report = dict(run.report)
     long_motion = stimulus.load(out)
     seg = int(round(SEGMENT_SECONDS * long_motion.fps))
     starts = np.linspace(0, max(long_motion.n_frames - seg, 0), N_CANDIDATES).astype(int)
     observed = stimulus.observed_features(
-        [(r.emotion, media_path(r.file)) for r in MotionRecord.objects.filter(
-            database=run.database, actor=run.actor)])
+        [
+            (r.emotion, media_path(r.file))
+            for r in MotionRecord.objects.filter(database=run.database, actor=run.actor)
+        ]
+    )
     features = np.array([stimulus.features(stimulus.segment(long_motion, int(s), seg)) for s in starts])
     scores = stimulus.score(features, observed, emotion=run.emotion)
     with transaction.atomic():
         run.candidates.all().delete()
         Candidate.objects.bulk_create(
             Candidate(run=run, index=i, start_frame=int(s), n_frames=seg, expressiveness=float(sc))
-            for i, (s, sc) in enumerate(zip(starts, scores, strict=True)))
+            for i, (s, sc) in enumerate(zip(starts, scores, strict=True))
+        )
         run.output = str(rel)
         run.report = {**report, "checksum": file_sha256(out)}
         run.status = ResampleRun.Status.DONE
@@ -90,8 +102,9 @@ def candidate_vote(*, candidate: Candidate, annotator: User) -> None:
     candidate.voters.add(annotator)
 
 
-def candidates_select(*, run: ResampleRun, method: str = "annotators",
-                      rng: np.random.Generator | None = None) -> list[Candidate]:
+def candidates_select(
+    *, run: ResampleRun, method: str = "annotators", rng: np.random.Generator | None = None
+) -> list[Candidate]:
     """Select the run's candidates by the paper's annotator rule or the automatic ranking."""
     rng = rng if rng is not None else np.random.default_rng(run.seed)
     candidates = list(run.candidates.prefetch_related("voters"))

@@ -47,7 +47,9 @@ def response_as_dict(response: Response) -> dict:
 
 def _same_answer(response: Response, data: dict) -> bool:
     return (response.chosen_emotion, response.valence, response.arousal) == (
-        data["emotion"], data["valence"], data["arousal"],
+        data["emotion"],
+        data["valence"],
+        data["arousal"],
     )
 
 
@@ -89,17 +91,27 @@ def response_submit(*, participant: Participant, trial_id: int, data: object) ->
     try:
         with transaction.atomic():
             response = Response.objects.create(
-                trial=trial, participant=participant, clip=trial.clip, repetition=trial.repetition,
-                position=trial.position, chosen_emotion=form.cleaned_data["emotion"],
-                valence=form.cleaned_data["valence"], arousal=form.cleaned_data["arousal"],
-                response_ms=form.cleaned_data["response_ms"], watched_to_end=True,
-                too_fast=elapsed < trial.clip.duration_s, served_at=trial.served_at, answered_at=now,
+                trial=trial,
+                participant=participant,
+                clip=trial.clip,
+                repetition=trial.repetition,
+                position=trial.position,
+                chosen_emotion=form.cleaned_data["emotion"],
+                valence=form.cleaned_data["valence"],
+                arousal=form.cleaned_data["arousal"],
+                response_ms=form.cleaned_data["response_ms"],
+                watched_to_end=True,
+                too_fast=elapsed < trial.clip.duration_s,
+                served_at=trial.served_at,
+                answered_at=now,
             )
     except IntegrityError:
         existing = Response.objects.get(trial=trial)
         if _same_answer(existing, data):
             return existing, False
-        raise ServiceError("This trial was already answered differently.", status=409, code="answered") from None
+        raise ServiceError(
+            "This trial was already answered differently.", status=409, code="answered"
+        ) from None
     Participant.objects.filter(pk=participant.pk).update(
         last_activity_at=now, status=Participant.Status.ACTIVE
     )

@@ -19,8 +19,14 @@ from django.utils import timezone
 from studies.models import Candidate, Clip, MotionRecord, ResampleRun, StimulusJob, Study
 
 __all__ = [
-    "PIPELINE_VERSION", "job_key", "job_run", "jobs_enqueue", "job_retry", "study_generation_status",
-    "media_path", "file_sha256",
+    "PIPELINE_VERSION",
+    "job_key",
+    "job_run",
+    "jobs_enqueue",
+    "job_retry",
+    "study_generation_status",
+    "media_path",
+    "file_sha256",
 ]
 
 logger = logging.getLogger(__name__)
@@ -45,8 +51,11 @@ def job_key(job: StimulusJob) -> str:
         source = {"record": job.record.checksum}
     else:
         cand = job.candidate
-        source = {"run": cand.run.report.get("checksum", cand.run.output),
-                  "start": cand.start_frame, "n": cand.n_frames}
+        source = {
+            "run": cand.run.report.get("checksum", cand.run.output),
+            "start": cand.start_frame,
+            "n": cand.n_frames,
+        }
     blob = json.dumps({"v": PIPELINE_VERSION, "source": source, "params": job.params}, sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()
 
@@ -71,14 +80,23 @@ def job_run(*, job: StimulusJob) -> StimulusJob:
     out = media_path(rel)
     poster = out.with_suffix(".png")
     StimulusJob.objects.filter(pk=job.pk).update(
-        status=StimulusJob.Status.RUNNING, key=key, attempts=job.attempts + 1, error="",
-        updated_at=timezone.now())
+        status=StimulusJob.Status.RUNNING,
+        key=key,
+        attempts=job.attempts + 1,
+        error="",
+        updated_at=timezone.now(),
+    )
     if not (out.exists() and poster.exists()):
         out.parent.mkdir(parents=True, exist_ok=True)
         motion = _motion_for(job)
-        stimulus.render(motion, out, style=job.params.get("style", "stick"),
-                        framing=job.params.get("framing"), size=tuple(job.params.get("size", (640, 480))),
-                        poster=poster)
+        stimulus.render(
+            motion,
+            out,
+            style=job.params.get("style", "stick"),
+            framing=job.params.get("framing"),
+            size=tuple(job.params.get("size", (640, 480))),
+            poster=poster,
+        )
     info = stimulus.probe(out)
     with transaction.atomic():
         clip = Clip.objects.select_for_update().get(pk=job.clip_id)
@@ -87,15 +105,17 @@ def job_run(*, job: StimulusJob) -> StimulusJob:
         clip.duration_s = info["duration_s"]
         clip.checksum = file_sha256(out)
         clip.save(update_fields=["video", "poster", "duration_s", "checksum"])
-        StimulusJob.objects.filter(pk=job.pk).update(status=StimulusJob.Status.DONE, error="",
-                                                     updated_at=timezone.now())
+        StimulusJob.objects.filter(pk=job.pk).update(
+            status=StimulusJob.Status.DONE, error="", updated_at=timezone.now()
+        )
     job.refresh_from_db()
     return job
 
 
 def job_fail(*, job_id: int, error: str) -> None:
-    StimulusJob.objects.filter(pk=job_id).update(status=StimulusJob.Status.FAILED, error=error[:4000],
-                                                 updated_at=timezone.now())
+    StimulusJob.objects.filter(pk=job_id).update(
+        status=StimulusJob.Status.FAILED, error=error[:4000], updated_at=timezone.now()
+    )
 
 
 def jobs_enqueue(*, study: Study, include_failed: bool = True) -> int:
@@ -103,8 +123,9 @@ def jobs_enqueue(*, study: Study, include_failed: bool = True) -> int:
     from studies.tasks import render_clip
 
     states = [StimulusJob.Status.QUEUED] + ([StimulusJob.Status.FAILED] if include_failed else [])
-    ids = list(StimulusJob.objects.filter(clip__group__study=study, status__in=states)
-               .values_list("pk", flat=True))
+    ids = list(
+        StimulusJob.objects.filter(clip__group__study=study, status__in=states).values_list("pk", flat=True)
+    )
     StimulusJob.objects.filter(pk__in=ids).update(status=StimulusJob.Status.QUEUED, error="")
     for pk in ids:
         transaction.on_commit(lambda pk=pk: render_clip.delay(pk))

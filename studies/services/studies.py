@@ -10,8 +10,13 @@ from studies.models import Clip, Group, Participant, Study
 from studies.services import ServiceError
 
 __all__ = [
-    "study_launch", "study_close", "group_close", "participant_complete", "participant_exclude",
-    "study_target_reached", "study_missing_clips",
+    "study_launch",
+    "study_close",
+    "group_close",
+    "participant_complete",
+    "participant_exclude",
+    "study_target_reached",
+    "study_missing_clips",
 ]
 
 
@@ -83,9 +88,7 @@ def participant_complete(*, participant: Participant) -> Participant:
     )
     participant.refresh_from_db()
     if updated and participant.study.is_live and study_target_reached(study=participant.study):
-        transaction.on_commit(
-            lambda: study_close(study=participant.study, trigger="target reached")
-        )
+        transaction.on_commit(lambda: study_close(study=participant.study, trigger="target reached"))
     return participant
 
 

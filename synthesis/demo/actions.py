@@ -68,11 +68,12 @@ def standing(n_frames: int) -> np.ndarray:
 def _walk(u: np.ndarray, style: EmotionStyle, rng: np.random.Generator) -> np.ndarray:
     a = standing(u.size)
     amp = style.amplitude
+    stride = amp**0.5  # stride length varies less than arm swing (Gross et al. 2012)
     phase = 0.95 * style.tempo * u + rng.uniform(0.0, 1.0)  # stride cycles, left leg
     for side, offset, sign in (("l", 0.0, 1.0), ("r", 0.5, -1.0)):
         p = phase + offset
-        hip = 7.5 + 18.0 * amp * periodic(_HIP, p)  # anatomical flexion, degrees
-        knee = 4.0 + (periodic(_KNEE, p) - 4.0) * amp**0.7
+        hip = 7.5 + 18.0 * stride * periodic(_HIP, p)  # anatomical flexion, degrees
+        knee = 4.0 + (periodic(_KNEE, p) - 4.0) * stride
         a[:, _J(f"thigh_{side}"), X] = -hip
         a[:, _J(f"shin_{side}"), X] = knee
         # The ankle keeps the foot on its world pitch target: foot flat through stance.
@@ -82,15 +83,15 @@ def _walk(u: np.ndarray, style: EmotionStyle, rng: np.random.Generator) -> np.nd
         swing = np.cos(2 * np.pi * p)
         a[:, _J(f"upperarm_{side}"), X] = 16.0 * amp * swing
         a[:, _J(f"forearm_{side}"), Y] += -sign * 8.0 * amp * (1.0 - swing) / 2.0
-    stride = np.cos(2 * np.pi * phase)
-    a[:, _J("pelvis"), Y] = -4.0 * amp * stride
+    cycle = np.cos(2 * np.pi * phase)
+    a[:, _J("pelvis"), Y] = -4.0 * amp * cycle
     a[:, _J("pelvis"), Z] = 3.0 * amp * np.sin(2 * np.pi * phase)
     a[:, _J("pelvis"), X] = 3.0 + 1.5 * amp * np.cos(4 * np.pi * phase)
     a[:, _J("thigh_l"), X] -= a[:, _J("pelvis"), X]  # hip angles are relative to the pelvis
     a[:, _J("thigh_r"), X] -= a[:, _J("pelvis"), X]
     a[:, _J("spine"), X] = -2.0  # the trunk stays upright over the tilted pelvis
-    a[:, _J("chest"), Y] = 7.0 * amp * stride  # shoulders counter-rotate the pelvis
-    a[:, _J("neck"), Y] = -3.0 * amp * stride  # the head keeps looking ahead
+    a[:, _J("chest"), Y] = 7.0 * amp * cycle  # shoulders counter-rotate the pelvis
+    a[:, _J("neck"), Y] = -3.0 * amp * cycle  # the head keeps looking ahead
     return a
 
 

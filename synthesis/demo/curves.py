@@ -31,13 +31,19 @@ def smooth_noise(n_frames: int, fps: float, cutoff_hz: float, rng: np.random.Gen
     """Band-limited Gaussian noise of unit standard deviation, shape (n_frames, n).
 
     White noise low-passed by a Gaussian whose -3 dB frequency is about ``cutoff_hz``.
+    The noise is drawn and filtered on a grid of ten samples per ``1 / cutoff_hz`` (it has
+    no content above that) and brought to ``fps`` with a cubic spline, which keeps long
+    kernels cheap at 200 frames/s.
     """
-    sigma = fps * 0.19 / cutoff_hz  # Gaussian kernel: f_3dB ~= 0.19 / sigma_seconds
-    pad = int(4 * sigma) + 1  # drawn longer and cropped so the edges are not damped
-    white = rng.standard_normal((n_frames + 2 * pad, n))
-    noise = gaussian_filter1d(white, sigma, axis=0)[pad:pad + n_frames]
+    step = 1.0 / min(10.0 * cutoff_hz, fps)  # seconds between coarse samples
+    sigma = 0.19 / cutoff_hz / step  # Gaussian kernel: f_3dB ~= 0.19 / sigma_seconds
+    pad = int(4 * sigma) + 2  # drawn longer and cropped so the edges are not damped
+    n_coarse = int(np.ceil((n_frames - 1) / fps / step)) + 1
+    white = rng.standard_normal((n_coarse + 2 * pad, n))
     # A Gaussian kernel of std sigma leaves unit white noise with std (2 sqrt(pi) sigma)^-1/2.
-    return noise * np.sqrt(2.0 * np.sqrt(np.pi) * sigma)
+    coarse = gaussian_filter1d(white, sigma, axis=0) * np.sqrt(2.0 * np.sqrt(np.pi) * sigma)
+    coarse_t = (np.arange(n_coarse + 2 * pad) - pad) * step
+    return CubicSpline(coarse_t, coarse, axis=0)(np.arange(n_frames) / fps)
 
 
 def warped_time(t: np.ndarray, fps: float, *, jitter: float, rng: np.random.Generator,

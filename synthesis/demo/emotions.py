@@ -88,8 +88,8 @@ STYLES: dict[str, EmotionStyle] = {
     "sadness": EmotionStyle(tempo=0.72, amplitude=0.6, expansiveness=-6.0, trunk_pitch=14.0,
                             head_pitch=20.0, shoulder_raise=-4.0, shoulder_forward=8.0,
                             elbow_flex=0.0, smoothing=0.06, timing_jitter=0.04, tremor=0.0),
-    "stress": EmotionStyle(tempo=1.3, amplitude=0.85, expansiveness=-7.0, trunk_pitch=5.0,
+    "stress": EmotionStyle(tempo=1.3, amplitude=0.85, expansiveness=-9.0, trunk_pitch=5.0,
                            head_pitch=4.0, shoulder_raise=9.0, shoulder_forward=3.0,
-                           elbow_flex=15.0, smoothing=0.008, timing_jitter=0.25,
+                           elbow_flex=8.0, smoothing=0.008, timing_jitter=0.25,
                            tremor=0.6),
 }

@@ -8,7 +8,14 @@ import pandas as pd
 import pytest
 from statsmodels.stats.inter_rater import fleiss_kappa
 
-from analysis.agreement import METHODS, SCORE_COLUMNS, participant_agreement
+from sklearn.metrics import cohen_kappa_score
+
+from analysis.agreement import (
+    METHODS,
+    SCORE_COLUMNS,
+    pairwise_cohen_kappa,
+    participant_agreement,
+)
 from analysis.simulate import simulate_responses
 
 LABELS = ["anger", "joy", "sadness"]
@@ -124,3 +131,19 @@ def test_bad_options(responses):
         participant_agreement(responses, group_col="team")
     with pytest.raises(ValueError, match="rating must be"):
         participant_agreement(responses, method="loo-r", rating="speed")
+
+
+@pytest.mark.filterwarnings("ignore::sklearn.exceptions.UndefinedMetricWarning")
+def test_vectorised_pairwise_kappa_equals_scikit_learn():
+    rng = np.random.default_rng(4)
+    truth = rng.integers(0, 4, size=40)
+    answers = np.where(rng.random((12, 40)) < 0.6, truth, rng.integers(0, 4, size=(12, 40)))
+    answers = answers.astype(float)
+    answers[rng.random((12, 40)) < 0.1] = np.nan  # some items not answered
+    answers[11] = 2.0  # a rater with one category only
+    ours = pairwise_cohen_kappa(answers, 4)
+    for a in range(12):
+        for b in range(12):
+            both = ~np.isnan(answers[a]) & ~np.isnan(answers[b])
+            expected = cohen_kappa_score(answers[a, both], answers[b, both], labels=[0, 1, 2, 3])
+            assert ours[a, b] == pytest.approx(expected, abs=1e-12, nan_ok=True), (a, b)

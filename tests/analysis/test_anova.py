@@ -140,6 +140,7 @@ def test_epsilon_uses_pooled_within_group_covariance(anxiety):
     assert spher.df == 2 and round(spher.chi2, 3) > 0
 
 
+@pytest.mark.filterwarnings("ignore:The inplace keyword")  # pingouin 0.7.0 under pandas 3.1
 @pytest.mark.parametrize("name", ["mixed_anova", "mixed_anova_unbalanced"])
 def test_sphericity_agrees_with_pingouin_0_7(name):
     df = pingouin.read_dataset(name)

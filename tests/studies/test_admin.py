@@ -23,20 +23,25 @@ pytestmark = pytest.mark.django_db
 
 
 def complete_participant(client, study, worker, assignment, *, emotion="happiness"):
-    token = client.post(f"/api/studies/{study.slug}/participants",
-                        data=json.dumps({"workerId": worker, "assignmentId": assignment,
-                                         "consent": True, "age": 28, "gender": "male"}),
-                        content_type="application/json").json()["token"]
+    token = client.post(
+        f"/api/studies/{study.slug}/participants",
+        data=json.dumps(
+            {"workerId": worker, "assignmentId": assignment, "consent": True, "age": 28, "gender": "male"}
+        ),
+        content_type="application/json",
+    ).json()["token"]
     while True:
         nxt = client.get(f"/api/participants/{token}/next").json()
         if nxt.get("done"):
             return token, nxt["completion_code"]
-        Trial.objects.filter(pk=nxt["trial"]["id"]).update(
-            served_at=timezone.now() - timedelta(seconds=10))
-        r = client.post(f"/api/participants/{token}/trials/{nxt['trial']['id']}",
-                        data=json.dumps({"emotion": emotion, "valence": 5, "arousal": 6,
-                                         "response_ms": 1200, "watched_to_end": True}),
-                        content_type="application/json")
+        Trial.objects.filter(pk=nxt["trial"]["id"]).update(served_at=timezone.now() - timedelta(seconds=10))
+        r = client.post(
+            f"/api/participants/{token}/trials/{nxt['trial']['id']}",
+            data=json.dumps(
+                {"emotion": emotion, "valence": 5, "arousal": 6, "response_ms": 1200, "watched_to_end": True}
+            ),
+            content_type="application/json",
+        )
         assert r.status_code == 201
 
 
@@ -56,10 +61,16 @@ def test_export_is_one_tidy_row_per_response(client, live_study, tmp_path):
 
 
 def test_admin_pages_and_exports_need_staff(client, live_study, staff_user):
-    urls = ["/admin/", "/admin/studies/study/", f"/admin/studies/study/{live_study.pk}/change/",
-            f"/admin/studies/study/{live_study.pk}/export/",
-            f"/admin/studies/study/{live_study.pk}/verify-mturk/", "/admin/studies/participant/",
-            "/admin/studies/response/", "/admin/studies/report/"]
+    urls = [
+        "/admin/",
+        "/admin/studies/study/",
+        f"/admin/studies/study/{live_study.pk}/change/",
+        f"/admin/studies/study/{live_study.pk}/export/",
+        f"/admin/studies/study/{live_study.pk}/verify-mturk/",
+        "/admin/studies/participant/",
+        "/admin/studies/response/",
+        "/admin/studies/report/",
+    ]
     for url in urls:
         r = client.get(url)
         assert r.status_code == 302 and "/admin/login/" in r["Location"], url
@@ -74,14 +85,16 @@ def test_admin_pages_and_exports_need_staff(client, live_study, staff_user):
 def test_mturk_upload_approves_valid_codes_and_rejects_the_rest(client, live_study, staff_user):
     token1, code1 = complete_participant(client, live_study, "W-ok", "A-ok")
     token2, code2 = complete_participant(client, live_study, "W-other", "A-other")
-    client.post(f"/api/studies/{live_study.slug}/participants",
-                data=json.dumps({"workerId": "W-unfinished", "consent": True, "age": 30,
-                                 "gender": "male"}), content_type="application/json")
+    client.post(
+        f"/api/studies/{live_study.slug}/participants",
+        data=json.dumps({"workerId": "W-unfinished", "consent": True, "age": 30, "gender": "male"}),
+        content_type="application/json",
+    )
     batch = io.StringIO()
     writer = csv.writer(batch)
     writer.writerow(["HITId", "WorkerId", "AssignmentId", "Answer.surveycode"])
     writer.writerow(["H", "W-ok", "A-ok", code1.lower()])
-    writer.writerow(["H", "W-other", "A-other", code1])          # someone else's code
+    writer.writerow(["H", "W-other", "A-other", code1])  # someone else's code
     writer.writerow(["H", "W-unfinished", "A-u", code2])
     writer.writerow(["H", "W-unknown", "A-x", "ABCDE-FGHJK"])
     writer.writerow(["H", "W-blank", "A-b", ""])
@@ -110,7 +123,8 @@ def test_a_code_from_one_study_does_not_verify_in_another(client, make_live_stud
     from studies.services.mturk import mturk_verify_results
 
     _, verdicts = mturk_verify_results(
-        study=two, csv_text=f"WorkerId,AssignmentId,Answer.surveycode\nW-cross,A-cross,{code}\n")
+        study=two, csv_text=f"WorkerId,AssignmentId,Answer.surveycode\nW-cross,A-cross,{code}\n"
+    )
     assert not verdicts[0].approve
 
 

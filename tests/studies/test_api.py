@@ -24,8 +24,14 @@ def enrol(client, study, **ids):
 
 
 def answer(client, token, trial, **overrides):
-    body = {"emotion": "happiness", "valence": 4, "arousal": 5, "response_ms": 1500,
-            "watched_to_end": True, **overrides}
+    body = {
+        "emotion": "happiness",
+        "valence": 4,
+        "arousal": 5,
+        "response_ms": 1500,
+        "watched_to_end": True,
+        **overrides,
+    }
     return post(client, f"/api/participants/{token}/trials/{trial['id']}", body)
 
 
@@ -34,8 +40,14 @@ def served_long_ago(trial_id):
 
 
 def test_enrol_next_submit_until_done(client, live_study):
-    r = enrol(client, live_study, workerId="W1", assignmentId="A1", hitId="H1",
-               turkSubmitTo="https://workersandbox.mturk.com")
+    r = enrol(
+        client,
+        live_study,
+        workerId="W1",
+        assignmentId="A1",
+        hitId="H1",
+        turkSubmitTo="https://workersandbox.mturk.com",
+    )
     assert r.status_code == 201
     body = r.json()
     assert set(body) == {"token", "group", "n_trials"} and body["n_trials"] == 4
@@ -56,8 +68,12 @@ def test_enrol_next_submit_until_done(client, live_study):
     assert done["done"] is True
     p = Participant.objects.get(token=token)
     assert p.status == Participant.Status.COMPLETED
-    assert verify_code(done["completion_code"], secret=live_study.code_secret,
-                       study_slug=live_study.slug, participant_token=token)
+    assert verify_code(
+        done["completion_code"],
+        secret=live_study.code_secret,
+        study_slug=live_study.slug,
+        participant_token=token,
+    )
     assert done["mturk_submit_url"] == "https://workersandbox.mturk.com/mturk/externalSubmit"
     assert done["assignment_id"] == "A1"
     assert Response.objects.filter(participant=p).count() == 4
@@ -72,8 +88,13 @@ def test_same_worker_resumes_same_participant(client, live_study):
 
 
 def test_prolific_ids_resume_and_redirect(client, make_live_study):
-    study = make_live_study(n_groups=1, n_clips=2, repetitions=1, platform=Study.Platform.PROLIFIC,
-                            prolific_completion_code="C1ABC")
+    study = make_live_study(
+        n_groups=1,
+        n_clips=2,
+        repetitions=1,
+        platform=Study.Platform.PROLIFIC,
+        prolific_completion_code="C1ABC",
+    )
     ids = {"PROLIFIC_PID": "P" * 24, "STUDY_ID": "S1", "SESSION_ID": "X1"}
     token = enrol(client, study, **ids).json()["token"]
     assert enrol(client, study, **ids).json()["token"] == token
@@ -100,17 +121,20 @@ def test_resubmitting_is_idempotent_and_a_changed_answer_is_refused(client, live
     assert client.get(f"/api/participants/{token}/next").json()["trial"]["position"] == 2
 
 
-@pytest.mark.parametrize("overrides,fragment", [
-    ({"emotion": "anger"}, "emotion"),
-    ({"valence": 0}, "valence"),
-    ({"valence": 8}, "valence"),
-    ({"arousal": 3.5}, "arousal"),
-    ({"arousal": "3"}, "arousal"),
-    ({"valence": True}, "valence"),
-    ({"response_ms": -1}, "response_ms"),
-    ({"watched_to_end": False}, "watched"),
-    ({"watched_to_end": "yes"}, "watched_to_end"),
-])
+@pytest.mark.parametrize(
+    "overrides,fragment",
+    [
+        ({"emotion": "anger"}, "emotion"),
+        ({"valence": 0}, "valence"),
+        ({"valence": 8}, "valence"),
+        ({"arousal": 3.5}, "arousal"),
+        ({"arousal": "3"}, "arousal"),
+        ({"valence": True}, "valence"),
+        ({"response_ms": -1}, "response_ms"),
+        ({"watched_to_end": False}, "watched"),
+        ({"watched_to_end": "yes"}, "watched_to_end"),
+    ],
+)
 def test_invalid_answers_get_400_and_write_nothing(client, live_study, overrides, fragment):
     token = enrol(client, live_study).json()["token"]
     trial = client.get(f"/api/participants/{token}/next").json()["trial"]
@@ -125,11 +149,13 @@ def test_invalid_answers_get_400_and_write_nothing(client, live_study, overrides
 def test_malformed_bodies_are_400(client, live_study, body):
     token = enrol(client, live_study).json()["token"]
     trial = client.get(f"/api/participants/{token}/next").json()["trial"]
-    r = client.post(f"/api/participants/{token}/trials/{trial['id']}", data=body,
-                    content_type="application/json")
+    r = client.post(
+        f"/api/participants/{token}/trials/{trial['id']}", data=body, content_type="application/json"
+    )
     assert r.status_code == 400 and "error" in r.json()
-    r = client.post(f"/api/studies/{live_study.slug}/participants", data=body,
-                    content_type="application/json")
+    r = client.post(
+        f"/api/studies/{live_study.slug}/participants", data=body, content_type="application/json"
+    )
     assert r.status_code == 400 and "error" in r.json()
 
 
@@ -166,10 +192,18 @@ def test_fast_answers_are_stored_but_flagged(client, make_live_study):
 
 def test_enrolment_rules(client, live_study):
     assert enrol(client, live_study, consent=False).status_code == 400
-    assert post(client, f"/api/studies/{live_study.slug}/participants",
-                {"consent": True, "age": 12, "gender": "male"}).status_code == 400
-    assert post(client, f"/api/studies/{live_study.slug}/participants",
-                {"consent": True, "age": 30}).status_code == 400
+    assert (
+        post(
+            client,
+            f"/api/studies/{live_study.slug}/participants",
+            {"consent": True, "age": 12, "gender": "male"},
+        ).status_code
+        == 400
+    )
+    assert (
+        post(client, f"/api/studies/{live_study.slug}/participants", {"consent": True, "age": 30}).status_code
+        == 400
+    )
     preview = enrol(client, live_study, workerId="W", assignmentId="ASSIGNMENT_ID_NOT_AVAILABLE")
     assert preview.status_code == 400 and "preview" in preview.json()["error"].lower()
     assert post(client, "/api/studies/nope/participants", {}).status_code == 404
@@ -187,7 +221,8 @@ def test_balanced_assignment_and_abandoned_slots_are_freed(client, make_live_stu
     idle_group = groups[0]
     idle = Participant.objects.filter(study=study, group__name=idle_group)[:2]
     Participant.objects.filter(pk__in=[p.pk for p in idle]).update(
-        last_activity_at=timezone.now() - timedelta(hours=2))
+        last_activity_at=timezone.now() - timedelta(hours=2)
+    )
     newcomers = [enrol(client, study, workerId=f"N{i}").json()["group"] for i in range(2)]
     assert newcomers == [idle_group, idle_group]
     assert Participant.objects.filter(status=Participant.Status.ABANDONED).count() == 2
@@ -222,5 +257,8 @@ def test_study_fills_up_at_target(client, make_live_study):
 
 def test_openapi_schema_lists_the_contract(client):
     schema = client.get("/api/openapi.json").json()
-    assert {"/api/studies/{slug}/participants", "/api/participants/{token}/next",
-            "/api/participants/{token}/trials/{trial_id}"} <= set(schema["paths"])
+    assert {
+        "/api/studies/{slug}/participants",
+        "/api/participants/{token}/next",
+        "/api/participants/{token}/trials/{trial_id}",
+    } <= set(schema["paths"])

@@ -36,5 +36,6 @@ def test_codes_do_not_collide_in_a_large_study():
 def test_a_forged_code_does_not_verify():
     real = code()
     forged = [normalize_code(real[:-1] + ch) for ch in "0123456789ABCDEFGH" if ch != real[-1]]
-    assert not any(verify_code(f, secret="s3cret", study_slug="demo", participant_token="tok-A")
-                   for f in forged)
+    assert not any(
+        verify_code(f, secret="s3cret", study_slug="demo", participant_token="tok-A") for f in forged
+    )

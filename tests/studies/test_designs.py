@@ -39,8 +39,9 @@ def test_study1_refuses_a_database_too_small_with_the_reason():
 
 
 def test_study1_single_actor_database_still_splits():
-    sets = study1_sets(records(actors=("a",), actions=("w", "x", "y", "z", "v")),
-                       rng=np.random.default_rng(0))
+    sets = study1_sets(
+        records(actors=("a",), actions=("w", "x", "y", "z", "v")), rng=np.random.default_rng(0)
+    )
     assert all({r.emotion for r in s} == set(EMOTIONS) for s in sets)
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import re
 from pathlib import Path
 
@@ -294,11 +295,15 @@ def test_done_page_without_platform_shows_the_code(client, live_study):
     assert 'id="completion-code"' in html and "Copy the code" in html
 
 
-def test_a_crafted_submit_url_never_becomes_a_form_action(client, live_study):
-    participant = enrol(client, live_study, {**MTURK, "turkSubmitTo": "javascript:alert(1)//"})
-    complete(client, participant)
-    html = client.get(reverse("studies:done", args=[participant.token])).content.decode()
-    assert "javascript:" not in html and "mturk-form" not in html
+def test_a_crafted_submit_url_is_refused_at_enrolment(client, live_study):
+    body = {**MTURK, "turkSubmitTo": "javascript:alert(1)//", "consent": True, "age": 30,
+            "gender": "female"}
+    r = client.post(f"/api/studies/{live_study.slug}/participants", data=json.dumps(body),
+                    content_type="application/json")
+    assert r.status_code == 400 and "turkSubmitTo" in r.json()["error"]
+    page = client.get(landing_url(live_study), {**MTURK, "turkSubmitTo": "javascript:alert(1)//"})
+    assert "javascript:" not in page.content.decode()
+    assert not Participant.objects.exists()
 
 
 def test_pages_load_no_external_resource(client, live_study):

@@ -11,7 +11,7 @@ def test_every_clip_once_per_block_and_no_repeat_across_boundary(n_clips, reps):
         plan = trial_plan(clips, repetitions=reps, rng=np.random.default_rng(seed))
         assert [t.position for t in plan] == list(range(1, n_clips * reps + 1))
         for block in range(reps):
-            chunk = plan[block * n_clips:(block + 1) * n_clips]
+            chunk = plan[block * n_clips : (block + 1) * n_clips]
             assert sorted(t.clip_id for t in chunk) == clips
             assert {t.repetition for t in chunk} == {block + 1}
         for a, b in zip(plan, plan[1:], strict=False):
@@ -20,8 +20,10 @@ def test_every_clip_once_per_block_and_no_repeat_across_boundary(n_clips, reps):
 
 def test_order_is_random_per_participant_and_reproducible():
     clips = list(range(10))
-    plans = {tuple(t.clip_id for t in trial_plan(clips, repetitions=2, rng=np.random.default_rng(s)))
-             for s in range(50)}
+    plans = {
+        tuple(t.clip_id for t in trial_plan(clips, repetitions=2, rng=np.random.default_rng(s)))
+        for s in range(50)
+    }
     assert len(plans) > 45
     a = trial_plan(clips, repetitions=2, rng=np.random.default_rng(3))
     b = trial_plan(clips, repetitions=2, rng=np.random.default_rng(3))
@@ -47,8 +49,9 @@ def test_second_block_start_not_biased_beyond_the_constraint():
     assert np.all(np.abs(share - 1 / 3) < 0.05), share
 
 
-@pytest.mark.parametrize("clips,reps,match", [([], 2, "clip_ids"), ([1, 1], 2, "distinct"),
-                                              ([1, 2], 0, "repetitions")])
+@pytest.mark.parametrize(
+    "clips,reps,match", [([], 2, "clip_ids"), ([1, 1], 2, "distinct"), ([1, 2], 0, "repetitions")]
+)
 def test_rejects_bad_input(clips, reps, match):
     with pytest.raises(ValueError, match=match):
         trial_plan(clips, repetitions=reps, rng=np.random.default_rng(0))

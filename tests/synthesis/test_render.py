@@ -4,14 +4,21 @@ from __future__ import annotations
 
 import dataclasses
 
+import cv2
 import numpy as np
 import pytest
 
+from synthesis.__main__ import main
+from synthesis.bvh import read_bvh
 from synthesis.camera import Camera, camera_for, fit_framing
 from synthesis.encode import probe_video
+from synthesis.kinematics import forward_kinematics
 from synthesis.render import (
+    EFFECTOR_ROLES,
     RenderStyle,
     as_point_array,
+    figure_from_motion,
+    fit_figure_framing,
     points_frames,
     render_points,
     render_stick,
@@ -292,3 +299,76 @@ def test_points_behind_the_camera_are_refused():
     cam = Camera(eye=[0, 100, 300], target=[0, 100, 0], up=[0, 1, 0], focal_px=500)
     with pytest.raises(ValueError, match="behind the camera"):
         list(points_frames(np.array([[[0.0, 100.0, 400.0]]]), cam, fps=30.0))
+
+
+# --- motions and the command line -----------------------------------------------------
+
+def test_cli_refuses_bad_input_with_one_line(tmp_path, capsys):
+    (tmp_path / "bad.bvh").write_text("HIERARCHY\nROOT x {\n")
+    cases = [
+        [str(tmp_path / "absent.bvh"), str(tmp_path / "o.webm")],
+        [str(tmp_path / "bad.bvh"), str(tmp_path / "o.webm")],
+        [str(tmp_path / "bad.bvh"), str(tmp_path / "o.webm"), "--size", "640"],
+        [str(tmp_path / "bad.bvh"), str(tmp_path / "o.mp4")],
+    ]
+    for argv in cases:
+        assert main(["render", *argv]) == 2
+        err = capsys.readouterr().err.strip()
+        assert err.startswith("error: ") and "\n" not in err, err
+    assert not (tmp_path / "o.webm").exists()
+
+
+def _need_mapping():
+    pytest.importorskip("synthesis.mapping", reason="synthesis/mapping.py is not written yet")
+
+
+def _bandai(bandai_dir, name):
+    _need_mapping()
+    return read_bvh(bandai_dir / f"dataset-1_{name}_001.bvh")
+
+
+def test_real_motion_becomes_a_figure_without_the_ground_root(bandai_dir):
+    motion = _bandai(bandai_dir, "walk_happy")
+    figure = figure_from_motion(motion)
+    world = forward_kinematics(motion)
+    assert "joint_Root" not in figure.names and figure.names[0] == "Hips"
+    assert figure.positions.shape == (motion.n_frames, 21, 3)
+    assert list(figure.parents).count(-1) == 1
+    assert tuple(figure.effectors) == EFFECTOR_ROLES
+    names = motion.skeleton.names
+    np.testing.assert_array_equal(figure.effectors["pelvis"], world[:, names.index("Hips")])
+    np.testing.assert_array_equal(figure.effectors["hand_l"], world[:, names.index("Hand_L")])
+    assert figure.names[figure.head] == "Head"
+    # Bandai walks go along +Z: the figure faces where it goes.
+    travel = world[-1, names.index("Hips")] - world[0, names.index("Hips")]
+    travel[1] = 0
+    assert figure.facing @ travel / np.linalg.norm(travel) > 0.9
+
+
+def test_shared_framing_frames_every_real_clip(bandai_dir):
+    _need_mapping()
+    figures = [figure_from_motion(read_bvh(p)) for p in sorted(bandai_dir.glob("*.bvh"))]
+    assert len(figures) == 20
+    framing = fit_figure_framing(figures)
+    for figure in figures:
+        cam = camera_for(figure.positions, framing, facing=figure.facing)
+        for pts in (figure.positions, np.stack(list(figure.effectors.values()), axis=1)):
+            px, depth = cam.project(pts)
+            assert np.all(depth > 0)
+            assert np.all(px >= 0.05 * cam.height)
+            assert np.all(px <= np.array([cam.width, cam.height]) - 0.05 * cam.height)
+
+
+@pytest.mark.parametrize("style", ["stick", "points"])
+def test_cli_renders_a_real_bvh(bandai_dir, tmp_path, capsys, style):
+    motion = _bandai(bandai_dir, "bow_sad")
+    out, poster = tmp_path / f"{style}.webm", tmp_path / f"{style}.png"
+    argv = ["render", str(bandai_dir / "dataset-1_bow_sad_001.bvh"), str(out), "--style", style,
+            "--size", "320x240", "--poster", str(poster), "--trail", "0.3"]
+    assert main(argv) == 0
+    assert "wrote" in capsys.readouterr().out
+    info = probe_video(out)
+    assert (info.width, info.height, info.fps) == (320, 240, 30.0)
+    assert info.n_frames == round(motion.duration * 30)
+    assert info.duration_s == pytest.approx(motion.duration, abs=1 / 30)
+    assert cv2.imread(str(poster)).shape == (240, 320, 3)

@@ -1,4 +1,5 @@
 """The embedded default for a laptop: the demo, a pilot study."""
+# ruff: noqa: F403, F405
 
 from .base import *  # noqa: F403
 

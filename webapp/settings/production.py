@@ -1,8 +1,9 @@
 """Production: secrets from the environment with no default, so a missing one fails at start."""
-
-from .base import *  # noqa: F403
+# ruff: noqa: F403, F405
 
 from django.core.exceptions import ImproperlyConfigured  # noqa: E402
+
+from .base import *  # noqa: F403
 
 SECRET_KEY = os.environ.get("DJANGO_SECRET_KEY", "")  # noqa: F405
 if not SECRET_KEY:
@@ -10,7 +11,9 @@ if not SECRET_KEY:
 DEBUG = False
 ALLOWED_HOSTS = [h for h in os.environ.get("DJANGO_ALLOWED_HOSTS", "").split(",") if h]  # noqa: F405
 CSRF_TRUSTED_ORIGINS = [
-    o for o in os.environ.get("DJANGO_CSRF_TRUSTED_ORIGINS", "").split(",") if o  # noqa: F405
+    o
+    for o in os.environ.get("DJANGO_CSRF_TRUSTED_ORIGINS", "").split(",")
+    if o  # noqa: F405
 ]
 SECURE_PROXY_SSL_HEADER = ("HTTP_X_FORWARDED_PROTO", "https")
 SECURE_SSL_REDIRECT = os.environ.get("DJANGO_SECURE_SSL_REDIRECT", "1") == "1"  # noqa: F405

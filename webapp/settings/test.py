@@ -1,4 +1,5 @@
 """Test settings: only what makes tests fast and isolated."""
+# ruff: noqa: F403, F405
 
 import tempfile
 

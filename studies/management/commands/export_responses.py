@@ -14,8 +14,9 @@ class Command(BaseCommand):
     def add_arguments(self, parser) -> None:
         parser.add_argument("slug")
         parser.add_argument("out", help="output CSV path, or - for standard output")
-        parser.add_argument("--without-excluded", action="store_true",
-                            help="leave out participants marked excluded")
+        parser.add_argument(
+            "--without-excluded", action="store_true", help="leave out participants marked excluded"
+        )
 
     def handle(self, *args, slug: str, out: str, without_excluded: bool, **options) -> None:
         study = Study.objects.filter(slug=slug).first()

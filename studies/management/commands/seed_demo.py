@@ -30,10 +30,13 @@ class Command(BaseCommand):
     help = "Create the experimenter account and the demo studies, and print their links."
 
     def add_arguments(self, parser) -> None:
-        parser.add_argument("--base-url", default=os.environ.get("KINOPSIS_BASE_URL", "http://127.0.0.1:8000"))
+        parser.add_argument(
+            "--base-url", default=os.environ.get("KINOPSIS_BASE_URL", "http://127.0.0.1:8000")
+        )
         parser.add_argument("--no-paper", action="store_true", help="only the small demo study")
-        parser.add_argument("--frames", type=int, default=30_000,
-                            help="length of study 2's re-sampled sequences (frames)")
+        parser.add_argument(
+            "--frames", type=int, default=30_000, help="length of study 2's re-sampled sequences (frames)"
+        )
         parser.add_argument("--repetitions", type=int, default=3, help="takes per clip in the demo database")
 
     def handle(self, *args, base_url: str, no_paper: bool, frames: int, repetitions: int, **options) -> None:
@@ -56,7 +59,9 @@ class Command(BaseCommand):
             state = study.status if not missing else f"draft ({len(missing)} clip(s) still generating)"
             self.stdout.write(f"{study.name} [{state}]")
             self.stdout.write(f"  participant link: {base_url}/s/{study.slug}/")
-            self.stdout.write(f"  MTurk-style link: {base_url}/s/{study.slug}/?workerId=DEMO1&assignmentId=A1&hitId=H1")
+            self.stdout.write(
+                f"  MTurk-style link: {base_url}/s/{study.slug}/?workerId=DEMO1&assignmentId=A1&hitId=H1"
+            )
         self.stdout.write("")
         self.stdout.write(f"admin: {base_url}/admin/  user: {ADMIN_USER}  password: {password}")
 
@@ -65,7 +70,9 @@ class Command(BaseCommand):
         password = os.environ.get("KINOPSIS_ADMIN_PASSWORD")
         if not password:
             password = stored.read_text().strip() if stored.exists() else secrets.token_urlsafe(9)
-        user, created = User.objects.get_or_create(username=ADMIN_USER, defaults={"email": "experimenter@localhost"})
+        user, created = User.objects.get_or_create(
+            username=ADMIN_USER, defaults={"email": "experimenter@localhost"}
+        )
         if created or not user.check_password(password):
             user.set_password(password)
         user.is_staff = user.is_superuser = True
