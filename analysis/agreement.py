@@ -5,10 +5,13 @@ group much less than the others do is flagged. An *item* is one presentation of 
 ``(clip, repetition)``; a participant's answer to an item is their forced choice. Items are
 only compared within a group (the groups saw different stimuli).
 
-Implementations used: :func:`sklearn.metrics.cohen_kappa_score` (Cohen's kappa),
-:func:`statsmodels.stats.inter_rater.fleiss_kappa` (Fleiss' kappa) and
-:func:`krippendorff.alpha` (Krippendorff's alpha, nominal). Only the leave-one-out
-bookkeeping is written here.
+Implementations used: :func:`sklearn.metrics.cohen_kappa_score` (Cohen's kappa of the
+default ``loo-kappa``), :func:`statsmodels.stats.inter_rater.fleiss_kappa` (Fleiss' kappa),
+:func:`krippendorff.alpha` (Krippendorff's alpha, nominal) and :func:`scipy.stats.pearsonr`.
+Written here: the leave-one-out bookkeeping, and :func:`pairwise_cohen_kappa`, a vectorised
+Cohen's kappa of all pairs at once, because calling scikit-learn once per pair (4950 pairs
+in a group of 100, a few milliseconds each) would dominate the report's run time; the tests
+check it against scikit-learn on every pair.
 """
 
 from __future__ import annotations
@@ -37,7 +40,8 @@ METHODS: dict[str, str] = {
     ),
     "pairwise-kappa": (
         "mean pairwise Cohen's kappa of the participant with each other member of their "
-        "group, over the presentations both answered (scikit-learn cohen_kappa_score)"
+        "group, over the presentations both answered (vectorised, checked against "
+        "scikit-learn cohen_kappa_score)"
     ),
     "delta-fleiss": (
         "change in the group's Fleiss' kappa when the participant is left out, "
@@ -154,9 +158,7 @@ def _loo_kappa(answers: np.ndarray, n_labels: int) -> list[tuple[float, int]]:
         others = counts - onehot[i]
         usable = answered[i] & (others.sum(axis=1) > 0)
         reference = others.argmax(axis=1)  # first label wins a tie
-        out.append(
-            (_kappa(answers[i, usable].astype(int), reference[usable], n_labels), int(usable.sum()))
-        )
+        out.append((_kappa(answers[i, usable].astype(int), reference[usable], n_labels), int(usable.sum())))
     return out
 
 

@@ -123,8 +123,7 @@ class MixedAnovaResult:
     def as_dict(self) -> dict[str, object]:
         """Return ``{"effects": [...], "sphericity": {...}}`` with plain floats (NaN -> None)."""
         effects = [
-            {key: _plain(value) for key, value in row.items()}
-            for row in self.table.to_dict(orient="records")
+            {key: _plain(value) for key, value in row.items()} for row in self.table.to_dict(orient="records")
         ]
         return {
             "effects": effects,
@@ -228,17 +227,13 @@ def mauchly_test(covariance: np.ndarray, *, df_resid: int) -> Sphericity:
     log_w = logdet - d * np.log(np.trace(m) / d) if sign > 0 else -np.inf
     n = float(df_resid)
     rho = 1 - (2 * d**2 + d + 2) / (6 * d * n)
-    w2 = (
-        (d + 2) * (d - 1) * (d - 2) * (2 * d**3 + 6 * d**2 + 3 * k + 2) / (288 * (n * d * rho) ** 2)
-    )
+    w2 = (d + 2) * (d - 1) * (d - 2) * (2 * d**3 + 6 * d**2 + 3 * k + 2) / (288 * (n * d * rho) ** 2)
     chi2 = -n * rho * log_w
     dof = d * (d + 1) // 2 - 1
     p1 = stats.chi2.sf(chi2, dof)
     p2 = stats.chi2.sf(chi2, dof + 4)
     p = float(np.clip(p1 + w2 * (p2 - p1), 0.0, 1.0))
-    return Sphericity(
-        W=float(np.exp(log_w)), chi2=float(chi2), df=int(dof), p=p, eps=gg_epsilon(covariance)
-    )
+    return Sphericity(W=float(np.exp(log_w)), chi2=float(chi2), df=int(dof), p=p, eps=gg_epsilon(covariance))
 
 
 def mixed_anova(
@@ -290,9 +285,9 @@ def mixed_anova(
     >>> df = pingouin.read_dataset("mixed_anova")
     >>> res = mixed_anova(df, dv="Scores", within="Time", between="Group", subject="Subject")
     >>> res.table[["source", "df1", "df2", "F"]].round(3)
-      source  df1  df2      F
-    0  Group    1   58  5.052
-    1   Time    2  116  4.027
+            source  df1  df2      F
+    0        Group    1   58  5.052
+    1         Time    2  116  4.027
     2  interaction    2  116  2.728
     """
     _check_mixed_anova(data, dv, within, between, subject, correction, alpha, nan_policy)

@@ -17,7 +17,7 @@ from __future__ import annotations
 import io
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
@@ -25,6 +25,9 @@ from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from scipy import stats
+
+if TYPE_CHECKING:  # for the annotations only: drawing needs no statistics module
+    from analysis.pipeline import AnalysisResult
 
 __all__ = [
     "ERRORS",
@@ -154,9 +157,12 @@ def grouped_bars(
     if pairs is not None and len(pairs):
         position = {lab: i for i, lab in enumerate(labels)}
         stacked: dict[Any, float] = {}
-        for row in pairs.itertuples(index=False):
-            if row.level not in position or row.A not in offsets or row.B not in offsets:
-                continue
+        known = pairs[pairs["level"].isin(position) & pairs["A"].isin(offsets)
+                      & pairs["B"].isin(offsets)]
+        # Narrow brackets first, so that wider ones stack above them without crossing.
+        span = (known["A"].map(offsets) - known["B"].map(offsets)).abs()
+        for row in known.assign(_span=span).sort_values("_span", kind="stable").itertuples(
+                index=False):
             xa = position[row.level] + offsets[row.A]
             xb = position[row.level] + offsets[row.B]
             base = max(tops[(row.level, row.A)], tops[(row.level, row.B)])
@@ -173,7 +179,7 @@ def grouped_bars(
     ax.spines[["top", "right"]].set_visible(False)
 
 
-def _bars_figure(result: Any, *, dvs: Sequence[str], error: str) -> Figure:
+def _bars_figure(result: AnalysisResult, *, dvs: Sequence[str], error: str) -> Figure:
     fig = Figure(figsize=(max(6.0, 1.1 * len(result.labels) + 2), 3.2 * len(dvs)),
                  layout="constrained")
     FigureCanvasAgg(fig)
@@ -195,12 +201,12 @@ def _bars_figure(result: Any, *, dvs: Sequence[str], error: str) -> Figure:
     return fig
 
 
-def accuracy_figure(result: Any, *, error: str = "se") -> Figure:
+def accuracy_figure(result: AnalysisResult, *, error: str = "se") -> Figure:
     """Figure 6 form: mean accuracy per emotion and group, chance line, brackets."""
     return _bars_figure(result, dvs=("accuracy",), error=error)
 
 
-def ratings_figure(result: Any, *, error: str = "se") -> Figure:
+def ratings_figure(result: AnalysisResult, *, error: str = "se") -> Figure:
     """Figure 8 form: mean valence and mean arousal per emotion and group, brackets."""
     return _bars_figure(result, dvs=("valence", "arousal"), error=error)
 
@@ -227,7 +233,7 @@ def confusion_figure(matrix: pd.DataFrame, *, title: str = "") -> Figure:
     return fig
 
 
-def report_figures(result: Any, *, error: str = "se") -> dict[str, Figure]:
+def report_figures(result: AnalysisResult, *, error: str = "se") -> dict[str, Figure]:
     """All figures of the report, keyed by file stem."""
     figures = {"accuracy": accuracy_figure(result, error=error),
                "ratings": ratings_figure(result, error=error)}

@@ -96,9 +96,7 @@ valence, arousal, response_ms, watched_to_end, served_at, answered_at
             raise OSError(f"responses: no such file {path}")
         frame = pd.read_csv(path, dtype={c: "string" for c in _TEXT})
     else:
-        raise TypeError(
-            f"path_or_df must be a path or a pandas DataFrame, not {type(path_or_df).__name__}"
-        )
+        raise TypeError(f"path_or_df must be a path or a pandas DataFrame, not {type(path_or_df).__name__}")
     _check_columns(frame)
     if frame.empty:
         raise ValueError("responses: the export has no rows")
@@ -140,8 +138,7 @@ def _to_number(values: pd.Series, column: str) -> pd.Series:
     if bad.any():
         row = int(np.flatnonzero(bad.to_numpy())[0])
         raise ValueError(
-            f"responses: column {column} must be numeric, found {values.iloc[row]!r} "
-            f"in row {row + 1}"
+            f"responses: column {column} must be numeric, found {values.iloc[row]!r} in row {row + 1}"
         )
     return numbers.astype(float)
 
@@ -166,8 +163,7 @@ def _to_bool(values: pd.Series, column: str) -> pd.Series:
     if bad.any():
         row = int(np.flatnonzero(bad.to_numpy())[0])
         raise ValueError(
-            f"responses: column {column} must be true/false, found {values.iloc[row]!r} "
-            f"in row {row + 1}"
+            f"responses: column {column} must be true/false, found {values.iloc[row]!r} in row {row + 1}"
         )
     return truth.astype(bool)
 
@@ -176,9 +172,7 @@ def _to_time(values: pd.Series, column: str) -> pd.Series:
     try:
         return pd.to_datetime(values, utc=True, format="ISO8601")
     except (ValueError, TypeError) as exc:
-        raise ValueError(
-            f"responses: column {column} must hold ISO 8601 timestamps ({exc})"
-        ) from exc
+        raise ValueError(f"responses: column {column} must hold ISO 8601 timestamps ({exc})") from exc
 
 
 def _check_design(frame: pd.DataFrame) -> None:

@@ -46,9 +46,7 @@ def emotion_labels(responses: pd.DataFrame, *, labels: Sequence[str] | None = No
     return labels
 
 
-def participant_measures(
-    responses: pd.DataFrame, *, labels: Sequence[str] | None = None
-) -> pd.DataFrame:
+def participant_measures(responses: pd.DataFrame, *, labels: Sequence[str] | None = None) -> pd.DataFrame:
     """Accuracy, mean valence and mean arousal per participant and intended emotion.
 
     Parameters
@@ -76,9 +74,7 @@ def participant_measures(
         n=("correct", "size"),
     )
     participants = _groups(responses)
-    grid = pd.MultiIndex.from_product(
-        [participants.index, labels], names=["participant", "intended_emotion"]
-    )
+    grid = pd.MultiIndex.from_product([participants.index, labels], names=["participant", "intended_emotion"])
     out = cells.reindex(grid).reset_index()
     out["n"] = out["n"].fillna(0).astype(np.int64)
     out["accuracy"] = out["accuracy"].astype(float)
@@ -235,9 +231,7 @@ def accuracy_vs_chance(
     if method not in _CHANCE_METHODS:
         raise ValueError(f"method must be 'ttest' or 'binomial', got {method!r}")
     if alternative not in _ALTERNATIVES:
-        raise ValueError(
-            f"alternative must be one of {', '.join(_ALTERNATIVES)}, got {alternative!r}"
-        )
+        raise ValueError(f"alternative must be one of {', '.join(_ALTERNATIVES)}, got {alternative!r}")
     labels = emotion_labels(responses, labels=labels)
     chance = 1.0 / len(labels)
     rows = []
@@ -295,9 +289,7 @@ def accuracy_vs_chance(
     return pd.DataFrame(rows, columns=columns)
 
 
-def unbiased_hit_rate(
-    responses: pd.DataFrame, *, labels: Sequence[str] | None = None
-) -> pd.DataFrame:
+def unbiased_hit_rate(responses: pd.DataFrame, *, labels: Sequence[str] | None = None) -> pd.DataFrame:
     """Wagner's (1993) unbiased hit rate per participant and emotion.
 
     Returns
@@ -317,18 +309,14 @@ def unbiased_hit_rate(
     """
     labels = emotion_labels(responses, labels=labels)
     participants = _groups(responses)
-    grid = pd.MultiIndex.from_product(
-        [participants.index, labels], names=["participant", "intended_emotion"]
-    )
+    grid = pd.MultiIndex.from_product([participants.index, labels], names=["participant", "intended_emotion"])
     hits = (
         responses[responses["intended_emotion"] == responses["chosen_emotion"]]
         .groupby(["participant", "intended_emotion"])
         .size()
         .reindex(grid, fill_value=0)
     )
-    shown = (
-        responses.groupby(["participant", "intended_emotion"]).size().reindex(grid, fill_value=0)
-    )
+    shown = responses.groupby(["participant", "intended_emotion"]).size().reindex(grid, fill_value=0)
     chosen = (
         responses.groupby(["participant", "chosen_emotion"])
         .size()

@@ -11,9 +11,12 @@ be pasted into a paper as is.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING
 
 from analysis.agreement import METHODS as AGREEMENT_METHODS
+
+if TYPE_CHECKING:  # for the annotations only
+    from analysis.pipeline import AnalysisResult
 
 __all__ = ["methods_paragraph", "exclusion_sentence", "correction_sentence"]
 
@@ -30,7 +33,7 @@ def _p(p: float) -> str:
     return "p < .001" if p < 0.001 else f"p = {p:.3f}".replace("0.", ".", 1)
 
 
-def exclusion_sentence(result: Any) -> str:
+def exclusion_sentence(result: AnalysisResult) -> str:
     """The Tukey exclusion rule as run, with the count excluded per group."""
     fence = next(iter(result.fences.values()))
     k = result.options["k"]
@@ -51,7 +54,7 @@ def exclusion_sentence(result: Any) -> str:
     )
 
 
-def correction_sentence(result: Any, dv: str) -> str:
+def correction_sentence(result: AnalysisResult, dv: str) -> str:
     """Whether the Greenhouse-Geisser correction was applied to ``dv``, and why."""
     res = result.anova[dv]
     rule = result.options["correction"]
@@ -75,7 +78,7 @@ def correction_sentence(result: Any, dv: str) -> str:
             "reported")
 
 
-def _rule_sentence(result: Any) -> str:
+def _rule_sentence(result: AnalysisResult) -> str:
     rule = result.options["correction"]
     alpha = result.options["alpha"]
     if rule == "auto":
@@ -97,7 +100,7 @@ def _rule_sentence(result: Any) -> str:
     )
 
 
-def _listwise_sentence(result: Any) -> str:
+def _listwise_sentence(result: AnalysisResult) -> str:
     dropped = {dv: who for dv, who in result.listwise.items() if who}
     rule = ("Missing data were handled by listwise deletion: a participant with a missing "
             "cell (no usable response for one intended emotion on a dependent variable) is "
@@ -113,7 +116,7 @@ def _tests_of(rows) -> str:
     return " and ".join(names) if names else "no test"
 
 
-def _posthoc_sentence(result: Any) -> str:
+def _posthoc_sentence(result: AnalysisResult) -> str:
     table = result.posthoc
     within = table[table["factor"] == "intended_emotion"]
     between = table[table["factor"] == result.between]
@@ -132,7 +135,7 @@ def _posthoc_sentence(result: Any) -> str:
     )
 
 
-def methods_paragraph(result: Any, *, error: str | None = "se") -> str:
+def methods_paragraph(result: AnalysisResult, *, error: str | None = "se") -> str:
     """A methods paragraph describing exactly the analysis in ``result``.
 
     Parameters

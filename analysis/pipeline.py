@@ -36,15 +36,13 @@ from analysis import measures as _measures
 from analysis import outliers as _outliers
 from analysis import posthoc as _posthoc
 
-__all__ = ["AnalysisResult", "DVS", "WITHIN", "SUBJECT", "run_analysis", "software_versions"]
+__all__ = ["ANOVA_COLUMNS", "AnalysisResult", "DVS", "WITHIN", "SUBJECT", "run_analysis", "software_versions"]
 
 DVS: tuple[str, ...] = ("accuracy", "valence", "arousal")
 WITHIN = "intended_emotion"
 SUBJECT = "participant"
-ANOVA_COLUMNS: tuple[str, ...] = (
-    "dv", "source", "df1", "df2", "F", "p_unc", "eps", "df1_gg", "df2_gg", "p_gg",
-    "n2", "np2", "ges",
-)
+#: Columns of ``AnalysisResult.anova_table`` and of the report's anova.csv.
+ANOVA_COLUMNS: tuple[str, ...] = ("dv", *_anova.TABLE_COLUMNS)
 # Columns that identify a response rather than a participant: never a between factor.
 _NOT_BETWEEN = {
     "participant", "clip", "intended_emotion", "chosen_emotion", "correct", "valence",
@@ -176,15 +174,37 @@ def run_analysis(
     Returns
     -------
     AnalysisResult
+
+    Raises
+    ------
+    ValueError
+        Naming the problem: a bad export (``io.load_responses``), an unusable between
+        column, an empty participant x emotion cell, a group left with fewer than two
+        participants after exclusion, or a bad option.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from analysis.simulate import simulate_responses
+    >>> sim = simulate_responses(n_per_group=10, groups=["a", "b"],
+    ...                          labels=["anger", "joy", "sadness"], rng=np.random.default_rng(1))
+    >>> res = run_analysis(sim.responses)
+    >>> res.anova_table[["dv", "source", "df1"]].head(3)
+             dv            source  df1
+    0  accuracy             group    1
+    1  accuracy  intended_emotion    2
+    2  accuracy       interaction    2
     """
     _check_options(k=k, correction=correction, alpha=alpha)
     data = _io.load_responses(responses)
     data = _with_between(data, between=between)
-    labels = _check_labels(data, labels=labels)
+    labels = tuple(_measures.emotion_labels(data, labels=labels))
     _check_cells(data)
     groups = tuple(pd.unique(data.drop_duplicates(SUBJECT).sort_values("group")["group"]))
 
-    scores = _agreement.participant_agreement(data, method=agreement, group_col="group")
+    scores = _agreement.participant_agreement(
+        data, method=agreement, group_col="group", labels=list(labels)
+    )
     filtered = _outliers.tukey_filter(scores, score_col="score", group_col="group", k=k)
     fences = {
         g: _outliers.tukey_fences(filtered.loc[filtered["group"] == g, "score"], k=k)
@@ -278,19 +298,6 @@ def _with_between(data: pd.DataFrame, *, between: str) -> pd.DataFrame:
     if between == "group":
         return data
     return data.assign(group=data[between])
-
-
-def _check_labels(data: pd.DataFrame, *, labels) -> tuple[str, ...]:
-    found = set(data[WITHIN].dropna()) | set(data["chosen_emotion"].dropna())
-    if labels is None:
-        return tuple(sorted(found, key=str))
-    labels = tuple(labels)
-    if len(set(labels)) != len(labels) or len(labels) < 2:
-        raise ValueError(f"`labels` must hold at least 2 distinct labels, got {labels!r}")
-    unknown = sorted(found - set(labels), key=str)
-    if unknown:
-        raise ValueError(f"the export holds emotions not in `labels`: {unknown}")
-    return labels
 
 
 def _participant_table(data: pd.DataFrame, filtered: pd.DataFrame) -> pd.DataFrame:

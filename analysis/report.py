@@ -33,6 +33,7 @@ import pandas as pd
 from analysis import figures as _figures
 from analysis import methods as _methods
 from analysis.pipeline import AnalysisResult
+from analysis.posthoc import significance_stars
 
 __all__ = ["write_report", "render_html", "format_p", "anova_rows"]
 
@@ -130,7 +131,11 @@ def _esc(value: Any) -> str:
 
 
 def format_p(p: float) -> str:
-    """p-value as printed in the tables: three decimals, "< 0.001" or "< 0.0001"."""
+    """p-value as printed in the tables: three decimals, "< 0.001" or "< 0.0001".
+
+    >>> [format_p(p) for p in (0.04912, 0.0004, 0.00002, float("nan"))]
+    ['0.049', '< 0.001', '< 0.0001', '–']
+    """
     if isinstance(p, str):  # already formatted (Tables 1 and 2)
         return p
     if p is None or pd.isna(p):
@@ -217,8 +222,6 @@ def anova_rows(result: AnalysisResult, *, dvs: Iterable[str]) -> pd.DataFrame:
 
 
 def _stars(p: float) -> str:
-    from analysis.posthoc import significance_stars
-
     stars = significance_stars(p) if np.isfinite(p) else ""
     return f" {stars}" if stars and stars != "ns" else ""
 

@@ -127,9 +127,7 @@ class CrowdModel:
             clip=clip,
             intended_emotion=emotion,
             labels=self.labels,
-            logit=self.base_logit
-            + self.clip_logits[clip]
-            + self.effect.get("accuracy", {}).get(key, 0.0),
+            logit=self.base_logit + self.clip_logits[clip] + self.effect.get("accuracy", {}).get(key, 0.0),
             valence_shift=self.effect.get("valence", {}).get(key, 0.0),
             arousal_shift=self.effect.get("arousal", {}).get(key, 0.0),
             rating_sd=self.rating_sd,
@@ -176,9 +174,7 @@ def crowd_model(
     )
 
 
-def rater_draw(
-    model: CrowdModel, *, participant: str, group: str, rng: np.random.Generator
-) -> Rater:
+def rater_draw(model: CrowdModel, *, participant: str, group: str, rng: np.random.Generator) -> Rater:
     """Draw one rater of ``group``: a random clicker with probability
     ``model.random_clicker_share``, else a diligent rater with random diligence and biases."""
     clicker = bool(rng.random() < model.random_clicker_share)
@@ -276,16 +272,10 @@ def simulate_responses(
         intended=np.array([model.labels.index(t.intended_emotion) for t in table]),
         logit=np.array([t.logit for t in table]) + dil,
         valence_shift=np.array(
-            [
-                t.valence_shift + raters[r].valence_bias
-                for t, r in zip(table, rater_idx, strict=True)
-            ]
+            [t.valence_shift + raters[r].valence_bias for t, r in zip(table, rater_idx, strict=True)]
         ),
         arousal_shift=np.array(
-            [
-                t.arousal_shift + raters[r].arousal_bias
-                for t, r in zip(table, rater_idx, strict=True)
-            ]
+            [t.arousal_shift + raters[r].arousal_bias for t, r in zip(table, rater_idx, strict=True)]
         ),
         clicker=np.array([raters[r].random_clicker for r in rater_idx]),
         rating_sd=model.rating_sd,
@@ -305,9 +295,7 @@ def simulate_responses(
     intended = np.array([t.intended_emotion for t in table])
     chosen = np.array(model.labels)[out["choice"]]
     ages = rng.integers(18, 70, size=len(raters))
-    genders = rng.choice(
-        np.array(["female", "male", "other"]), p=[0.48, 0.48, 0.04], size=len(raters)
-    )
+    genders = rng.choice(np.array(["female", "male", "other"]), p=[0.48, 0.48, 0.04], size=len(raters))
     frame = pd.DataFrame(
         {
             "study": "simulated",
@@ -384,12 +372,7 @@ def _check_effect(effect, labels, groups) -> dict[str, dict[tuple[str, str], flo
         if key not in _EFFECT_KEYS:
             raise ValueError(f"effect: unknown key {key!r} (use {', '.join(_EFFECT_KEYS)})")
         for cell in cells:
-            if not (
-                isinstance(cell, tuple)
-                and len(cell) == 2
-                and cell[0] in groups
-                and cell[1] in labels
-            ):
+            if not (isinstance(cell, tuple) and len(cell) == 2 and cell[0] in groups and cell[1] in labels):
                 raise ValueError(f"effect[{key!r}]: {cell!r} is not a (group, emotion) pair")
         out[key] = {cell: float(v) for cell, v in cells.items()}
     return out

@@ -13,7 +13,7 @@ Why hand-written rather than ``bvhio`` (PyPI, v1.5.4, checked on the shared Band
   numbers (``line 5`` for an error on line 135, because nested parsers restart at 0);
 * it converts every joint and frame to a Python ``glm`` pose object (17 ms per Bandai
   file for the raw read, 165 ms to its hierarchy for a 347-frame file, against about
-  6 ms here) and its writer re-emits only ``Zrotation Xrotation Yrotation`` channels,
+  4-6 ms here) and its writer re-emits only ``Zrotation Xrotation Yrotation`` channels,
   dropping joints' original layouts, so no exact round trip.
 
 Parsing is iterative (no recursion), bounded by ``max_joints``, ``max_depth`` and

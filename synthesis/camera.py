@@ -183,7 +183,7 @@ class Camera:
     @classmethod
     def fit(
         cls,
-        positions: np.ndarray,
+        positions: np.ndarray | Sequence[np.ndarray],
         *,
         up: str = "y",
         facing: np.ndarray | None = None,
@@ -194,11 +194,26 @@ class Camera:
         height: int = 480,
         margin: float = 0.06,
     ) -> Camera:
-        """Frame one clip: :func:`fit_framing` on it, then :func:`camera_for`.
+        """Frame one clip, or several clips with one fixed camera.
 
-        ``positions`` is any float array of shape (..., 3) in the file unit (for instance
-        (F, J, 3)); the other parameters are those of :func:`fit_framing`.
+        ``positions`` is a float array of shape (..., 3) in the file unit (for instance
+        (F, J, 3)), or a list of such arrays: then the camera frames their union, centred on
+        it, and rendering every clip with it keeps one scale *and* one viewpoint (use
+        :func:`fit_framing` and :func:`camera_for` instead to keep one scale but centre
+        each clip). The other parameters are those of :func:`fit_framing`.
+
+        Examples
+        --------
+        >>> clip = np.array([[0.0, 0.0, 0.0], [0.0, 170.0, 0.0]])  # a 1.7 m pole, cm
+        >>> cam = Camera.fit(clip)
+        >>> cam.project(clip)[0].round(1).tolist()  # centred; the top touches the margin
+        [[320.0, 423.9], [320.0, 28.8]]
         """
+        if isinstance(positions, list | tuple):
+            if not positions:
+                raise ValueError("`positions` must not be an empty list")
+            positions = np.concatenate([_points(p, f"positions[{k}]")
+                                        for k, p in enumerate(positions)])
         framing = fit_framing(
             [positions], up=up, facings=None if facing is None else [facing],
             azimuth_deg=azimuth_deg, elevation_deg=elevation_deg, fov_deg=fov_deg,

@@ -51,11 +51,13 @@ from pathlib import Path
 
 import numpy as np
 
+from synthesis.mapping import ChainMap
 from synthesis.skeleton import Skeleton
 
 __all__ = [
     "CHAINS",
     "CHAIN_TIPS",
+    "chain_roles",
     "DOF_NAMES",
     "JointSpec",
     "BodyModel",
@@ -74,7 +76,7 @@ __all__ = [
 
 CHAINS = ("torso", "leg_l", "leg_r", "arm_l", "arm_r")
 # The role whose joint position is the last target of each chain.
-CHAIN_TIPS = {"torso": "head", "leg_l": "foot_l", "leg_r": "foot_r",
+CHAIN_TIPS = {"torso": "head", "leg_l": "ankle_l", "leg_r": "ankle_r",
               "arm_l": "hand_l", "arm_r": "hand_r"}
 DOF_NAMES = ("x", "z", "twist")
 LIMITS_PATH = Path(__file__).with_name("data") / "joint_limits.json"
@@ -337,11 +339,34 @@ class BodyModel:
 
 
 def _split_role(role: str) -> tuple[str, str]:
-    """``"knee_l"`` -> ``("knee", "l")``; central roles have side ``""``."""
+    """``"knee_l"`` -> ``("knee", "l")``, ``"spine2"`` -> ``("spine", "")``."""
     for side in ("l", "r"):
         if role.endswith("_" + side):
             return role[:-2], side
-    return role, ""
+    return role.rstrip("0123456789"), ""
+
+
+def chain_roles(chain_map: ChainMap) -> tuple[dict[str, int], dict[str, tuple[int, ...]]]:
+    """Per-joint roles and the chains of a :class:`~synthesis.mapping.ChainMap`.
+
+    Returns
+    -------
+    roles : dict of str to int
+        Every single-joint role of the map, plus one role per joint of the torso chain
+        between the pelvis and the head: ``spine0, spine1, ...`` below the neck,
+        ``neck, neck1, ...`` from the neck up (CMU's ``Neck1``).
+    chains : dict of str to tuple of int
+        ``chain_map.chains()``.
+    """
+    chains = chain_map.chains()
+    roles = {role: int(j) for role, j in chain_map.roles.items() if role != "spine"}
+    torso = chains["torso"]
+    neck_at = torso.index(roles["neck"])
+    for i, j in enumerate(torso[1:neck_at]):
+        roles[f"spine{i}"] = int(j)
+    for i, j in enumerate(torso[neck_at + 1:-1], start=1):
+        roles[f"neck{i}"] = int(j)
+    return roles, chains
 
 
 def _rest_positions(skeleton: Skeleton) -> np.ndarray:
@@ -372,18 +397,16 @@ def _kind_spec(data: dict, kind: str, role: str) -> dict:
         raise KeyError(f"the joint-limits data has no entry {kind!r} for role {role!r}") from None
 
 
-def body_model(skeleton: Skeleton, roles: dict[str, int], chains: dict[str, tuple[int, ...]],
-               *, limits: dict | str | Path | None = None,
+def body_model(skeleton: Skeleton, chain_map: ChainMap, *,
+               limits: dict | str | Path | None = None,
                reference: np.ndarray | None = None) -> BodyModel:
     """Build the anatomical frames, neutral posture and chain joints of a mapped skeleton.
 
     Parameters
     ----------
     skeleton : Skeleton
-    roles : dict of str to int
-        Joint index of each role (``"pelvis"``, ``"knee_l"``, ...), from the chain map.
-    chains : dict of str to tuple of int
-        The joints of each of :data:`CHAINS`, root to tip, from the chain map. The
+    chain_map : ChainMap
+        The skeleton's roles and chains (:func:`synthesis.mapping.detect_chain_map`). The
         controlled joints of a chain are those whose rotation moves its targets: every
         chain joint before its tip (:data:`CHAIN_TIPS`; ``torso`` starts after the pelvis).
     limits : dict or path, optional
@@ -407,9 +430,9 @@ def body_model(skeleton: Skeleton, roles: dict[str, int], chains: dict[str, tupl
     those children's offsets instead, which needs no reference.
     """
     data = load_joint_limits(limits) if not isinstance(limits, dict) else limits
-    missing = [name for name in CHAINS if name not in chains]
-    if missing or "pelvis" not in roles:
-        raise ValueError(f"`chains` lacks {missing or ['pelvis']}")
+    if tuple(chain_map.names) != tuple(skeleton.names):
+        raise ValueError("`chain_map` was made for another skeleton")
+    roles, chains = chain_roles(chain_map)
     n = skeleton.n_joints
     rest = _rest_positions(skeleton)
     pelvis = roles["pelvis"]
@@ -426,8 +449,8 @@ def body_model(skeleton: Skeleton, roles: dict[str, int], chains: dict[str, tupl
         for a, b in zip(joints[:-1], joints[1:], strict=True):
             tips.setdefault(a, b)
     for s in "lr":
-        if f"foot_{s}" in roles and f"toe_{s}" in roles:
-            tips.setdefault(roles[f"foot_{s}"], roles[f"toe_{s}"])
+        if f"ankle_{s}" in roles and f"toe_{s}" in roles:
+            tips.setdefault(roles[f"ankle_{s}"], roles[f"toe_{s}"])
     lateral_children = {int(skeleton.parents[chains["arm_l"][0]]):
                         rest[chains["arm_l"][0]] - rest[chains["arm_r"][0]]}
 
@@ -494,7 +517,7 @@ def _check_standing(role: str, direction: str, bone_body: np.ndarray, is_rest: b
     """Refuse a reference whose legs or trunk are far from straight (twist zeros would be off)."""
     expected = {"down": np.array(_DIRECTIONS["down"]), "up": np.array(_DIRECTIONS["up"])}
     kind = _split_role(role)[0]
-    if direction in expected and kind in ("hip", "knee", "spine", "chest", "neck"):
+    if direction in expected and kind in ("hip", "knee", "spine", "neck"):
         cosine = float(_unit(bone_body) @ expected[direction])
         if cosine < 0.5:
             what = "the skeleton's rest pose" if is_rest else "`reference`"
@@ -507,7 +530,8 @@ def _global_rotations(skeleton: Skeleton, local: np.ndarray) -> np.ndarray:
     """Global rotations (..., J, 3, 3) from local ones, composed down the hierarchy."""
     out = np.empty_like(local)
     for j, parent in enumerate(skeleton.parents):
-        out[..., j, :, :] = local[..., j, :, :] if parent < 0 else out[..., parent, :, :] @ local[..., j, :, :]
+        own = local[..., j, :, :]
+        out[..., j, :, :] = own if parent < 0 else out[..., parent, :, :] @ own
     return out
 
 
@@ -632,14 +656,13 @@ def limit_report(model: BodyModel, rotations: np.ndarray) -> list[dict]:
     return rows
 
 
-def standing_frame(skeleton: Skeleton, roles: dict[str, int], chains: dict[str, tuple[int, ...]],
-                   rotations: np.ndarray) -> int:
+def standing_frame(skeleton: Skeleton, chain_map: ChainMap, rotations: np.ndarray) -> int:
     """The frame of a recording closest to standing upright with the arms hanging.
 
     Parameters
     ----------
     skeleton : Skeleton
-    roles, chains : as for :func:`body_model`
+    chain_map : ChainMap
     rotations : array of shape (F, J, 3, 3)
         BVH local rotations of the recording.
 
@@ -653,6 +676,7 @@ def standing_frame(skeleton: Skeleton, roles: dict[str, int], chains: dict[str, 
     rotations = np.asarray(rotations, dtype=np.float64)
     if rotations.ndim != 4 or rotations.shape[1:] != (skeleton.n_joints, 3, 3) or not len(rotations):
         raise ValueError(f"`rotations` must have shape (F>0, {skeleton.n_joints}, 3, 3)")
+    roles, chains = chain_roles(chain_map)
     rest = _rest_positions(skeleton)
     pelvis = roles["pelvis"]
     up_local = _unit(rest[chains["torso"][1]] - rest[pelvis])

@@ -15,7 +15,7 @@ Crane & Fredrickson 2012; Carreno-Medrano et al. 2018; parameters in
 emotion       tempo  amplitude  expansiveness  head / trunk        quality
 ============  =====  =========  =============  ==================  ========================
 happiness     1.25   1.35       +12 deg arms   up -8 / back -6     smooth
-relaxedness   0.85   0.95       +4 deg         slight forward      smoothest, loose
+relaxedness   0.80   0.90       +4 deg         slight forward      smoothest, loose
 sadness       0.72   0.60       -6 deg         down +20 / +14      smooth, shoulders drop
 stress        1.30   0.85       -9 deg         +4 / +5             tremor 8-12 Hz, irregular
                                                                    timing, raised shoulders
@@ -82,8 +82,8 @@ def _clip_rng(rng: np.random.Generator | int | None, action: str, emotion: str,
 
 def _varied(style: EmotionStyle, rng: np.random.Generator) -> EmotionStyle:
     """The same emotion as performed once: tempo and amplitude vary by a few per cent."""
-    return EmotionStyle(**{**style.__dict__, "tempo": style.tempo * rng.normal(1.0, 0.04),
-                           "amplitude": style.amplitude * rng.normal(1.0, 0.05)})
+    return EmotionStyle(**{**style.__dict__, "tempo": style.tempo * rng.normal(1.0, 0.03),
+                           "amplitude": style.amplitude * rng.normal(1.0, 0.04)})
 
 
 def generate_clip(action: str, emotion: str, *, repetition: int = 0,
@@ -120,7 +120,7 @@ def generate_clip(action: str, emotion: str, *, repetition: int = 0,
     _check_clip(action, emotion, repetition, fps)
     gen = _clip_rng(rng, action, emotion, repetition)
     style = _varied(STYLES[emotion], gen)
-    duration = clip_duration(action, style) * gen.normal(1.0, 0.03)
+    duration = clip_duration(action, style) * gen.normal(1.0, 0.02)
     n_frames = int(round(np.clip(duration, _MIN_DURATION, _MAX_DURATION) * fps))
     t = np.arange(n_frames) / fps
     angles = generate_angles(action, style, t, fps, gen)

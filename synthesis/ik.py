@@ -31,6 +31,7 @@ numpy/scipy IK library handles BVH skeletons with joint limits.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -39,13 +40,20 @@ from synthesis.chains import (
     DOF_NAMES,
     BodyModel,
     JointSpec,
-    deviation_from_angles,
+    body_model,
+    joint_angles,
     left_jacobian,
     rotation_exp,
+    standing_frame,
 )
+from synthesis.kinematics import forward_kinematics, local_transforms, motion_from_local_rotations
+from synthesis.mapping import ChainMap, detect_chain_map
+from synthesis.skeleton import Motion, Skeleton
+from synthesis.trajectories import Trajectories, extract_trajectories
 
-__all__ = ["TARGET_WEIGHTS", "ChainSolver", "PostureSolution", "chain_solvers", "solve_postures",
-           "solve_in_pelvis_frame"]
+__all__ = ["TARGET_ROLES", "TARGET_WEIGHTS", "ChainSolver", "IKResult", "PostureSolution",
+           "chain_solvers", "reconstruct", "reconstruction_report", "solve_ik",
+           "solve_in_pelvis_frame", "solve_postures"]
 
 # Targets of each chain and their weights: the hand is the arm's primary task, the elbow
 # a secondary one (both are reached exactly when they are consistent, as in a recording).
@@ -56,6 +64,9 @@ TARGET_WEIGHTS = {
     "arm_l": {"hand_l": 1.0, "elbow_l": 0.5},
     "arm_r": {"hand_r": 1.0, "elbow_r": 0.5},
 }
+# The role whose joint position each target is.
+TARGET_ROLES = {"head": "head", "hand_l": "hand_l", "hand_r": "hand_r", "elbow_l": "elbow_l",
+                "elbow_r": "elbow_r", "foot_l": "ankle_l", "foot_r": "ankle_r"}
 # Starting angles of the first frame (degrees, left side): standing with the arms down,
 # knees and elbows slightly bent so the first steps bend them the right way.
 _STANDING_GUESS = {"shoulder": {"z": -75.0}, "elbow": {"x": 15.0}, "knee": {"x": -10.0},
@@ -136,7 +147,7 @@ def _single_solver(model: BodyModel, name: str) -> dict:
     """The fields of a one-chain :class:`ChainSolver`, per-joint arrays without group axis."""
     skeleton = model.skeleton
     specs = model.chains[name]
-    target_joints = [model.roles[t] for t in TARGET_WEIGHTS[name]]
+    target_joints = [model.roles[TARGET_ROLES[t]] for t in TARGET_WEIGHTS[name]]
     base = int(skeleton.parents[specs[0].joint])
     members: set[int] = set()
     for t in target_joints:
@@ -230,6 +241,13 @@ def _rot_y(t: np.ndarray) -> np.ndarray:
     return out
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``np.cross`` over the last axis without its axis bookkeeping (it dominates here)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
 def _chain_fk(chain: ChainSolver, theta: np.ndarray, group: np.ndarray, base_r: np.ndarray,
               base_p: np.ndarray, fixed: np.ndarray, *, jacobian: bool):
     """Target positions (B, T, 3) of a batch of chain postures, and their Jacobian.
@@ -277,7 +295,7 @@ def _chain_fk(chain: ChainSolver, theta: np.ndarray, group: np.ndarray, base_r: 
             omegas.append((frame @ swing)[:, :, 1])
         lever = (target_pos - pos[i][:, None, :]) * chain.moves[s][None, :, None]
         for c, omega in enumerate(omegas):
-            jac[:, :, :, chain.slices[s].start + c] = np.cross(omega[:, None, :], lever)
+            jac[:, :, :, chain.slices[s].start + c] = _cross(omega[:, None, :], lever)
     jac *= chain.weights[None, :, None, None]
     return target_pos, jac.reshape(b, -1, chain.n), devs
 
@@ -313,8 +331,8 @@ def solve_postures(chain: ChainSolver, theta0: np.ndarray, group: np.ndarray,
     max_iter : int
         Iterations at most.
     tol : float, file unit
-        A posture is done when its step moves no target by more than ``tol`` and every
-        target is within ``tol`` (or, for an unreachable target, no step helps).
+        A posture is done when every target is within ``tol`` and no angle moves by more
+        than 1e-3 rad (or, for an unreachable target, when no step helps any more).
     prior : float
         Weight of the posture prior: it picks, among the postures reaching the targets,
         the one closest to standing, so the answer hardly depends on the starting point
@@ -340,7 +358,7 @@ def solve_postures(chain: ChainSolver, theta0: np.ndarray, group: np.ndarray,
     iterations = np.zeros(b, dtype=np.int64)
     m = res.shape[1]
     eye_m = np.eye(m)
-    step_tol = tol / np.sqrt(scale)  # radians that move a target by about tol
+    step_tol = 1e-3  # radians: the prior's pull has settled
     accept = (tol * float(chain.weights.min())) ** 2
     active = np.arange(b)
     for _ in range(max_iter):
@@ -452,7 +470,8 @@ def _spec_paths(chain: ChainSolver) -> list[int]:
 
 def solve_in_pelvis_frame(model: BodyModel, targets: dict[str, np.ndarray], *,
                           fixed: np.ndarray, segment: int, max_iter: int, first_iter: int,
-                          tol: float, prior: float) -> PostureSolution:
+                          tol: float, prior: float,
+                          initial: dict[str, np.ndarray] | None = None) -> PostureSolution:
     """Solve every chain over all frames, each posture warm-started from the previous one.
 
     Parameters
@@ -469,7 +488,9 @@ def solve_in_pelvis_frame(model: BodyModel, targets: dict[str, np.ndarray], *,
     tol : float, file unit
         Target distance and step size at which a posture is done.
     prior : float
-        Weight of the standing-posture prior (:func:`solve_postures`).
+        Gain of the standing-posture prior (:func:`solve_postures`).
+    initial : dict of str to array of shape (n,), optional
+        Angles of each chain that start every segment (default: the standing guess).
 
     Notes
     -----
@@ -507,7 +528,10 @@ def solve_in_pelvis_frame(model: BodyModel, targets: dict[str, np.ndarray], *,
             goal = np.concatenate([np.stack([targets[t][frames] for t in chain.targets[g]], 1)
                                    for g in range(groups)])
             path_fixed = np.concatenate([block[:, chain.paths[g]] for g in range(groups)])
-            if cold:
+            if cold and initial is not None:
+                theta0 = np.concatenate([np.repeat(initial[name][None], size, axis=0)
+                                         for name in chain.names])
+            elif cold:
                 theta0 = chain.standing[group]
             else:
                 theta0 = np.concatenate([theta[c][frames - 1, g] for g in range(groups)])
@@ -529,3 +553,238 @@ def solve_in_pelvis_frame(model: BodyModel, targets: dict[str, np.ndarray], *,
     angles = {name: theta[c][:, g] for c, chain in enumerate(solvers)
               for g, name in enumerate(chain.names)}
     return PostureSolution(local=local, errors=errors, iterations=iterations, angles=angles)
+
+
+# --------------------------------------------------------------------------- public API
+@dataclass(frozen=True, eq=False)
+class IKResult:
+    """A full-body motion solved from trajectories.
+
+    Parameters
+    ----------
+    motion : Motion
+        On the input skeleton, writable as BVH.
+    errors : dict of str to array of shape (F,), file unit
+        Per frame, the distance of each target (``head``, ``hand_*``, ``elbow_*``,
+        ``foot_*``) from its goal.
+    iterations : int array of shape (F,)
+        LM iterations per frame, summed over the chains.
+    angles : dict of str to array of shape (F, n), radians
+        Each chain's swing-twist angles, inside the joint limits.
+    model : BodyModel
+        Frames, neutral posture and limits used.
+    seconds : float
+        Wall time of the solve.
+    """
+
+    motion: Motion
+    errors: dict[str, np.ndarray]
+    iterations: np.ndarray
+    angles: dict[str, np.ndarray]
+    model: BodyModel
+    seconds: float
+
+    @property
+    def frames_per_second(self) -> float:
+        return self.motion.n_frames / max(self.seconds, 1e-12)
+
+
+def _check_solver_options(segment: int | None, max_iter: int, first_iter: int,
+                          tol: float | None, prior: float) -> None:
+    if segment is not None and (not isinstance(segment, int | np.integer) or segment < 1):
+        raise ValueError(f"`segment` must be a positive integer or None, got {segment!r}")
+    for name, value in (("max_iter", max_iter), ("first_iter", first_iter)):
+        if not isinstance(value, int | np.integer) or value < 1:
+            raise ValueError(f"`{name}` must be a positive integer, got {value!r}")
+    if tol is not None and not (np.isfinite(tol) and tol > 0):
+        raise ValueError(f"`tol` must be a positive number or None, got {tol!r}")
+    if not (np.isfinite(prior) and 0 <= prior <= 1):
+        raise ValueError(f"`prior` must be in [0, 1], got {prior!r}")
+
+
+def _leg_length(model: BodyModel) -> float:
+    offsets = model.skeleton.offsets
+    return float(sum(np.linalg.norm(offsets[model.roles[r]]) for r in ("knee_l", "ankle_l")))
+
+
+def _place_pelvis(model: BodyModel, local: np.ndarray, positions: np.ndarray,
+                  rotations: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+    """Set the pelvis's local rotation in ``local`` (in place) so its world frame is
+    ``rotations`` (F, 3, 3) at ``positions`` (F, 3); return the root positions and the
+    translations for :func:`motion_from_local_rotations`."""
+    skeleton, pelvis = model.skeleton, model.pelvis
+    chain = [pelvis]
+    while skeleton.parents[chain[-1]] >= 0:
+        chain.append(int(skeleton.parents[chain[-1]]))
+    above = chain[1:][::-1]  # the pelvis's ancestors, root first: kept at rest
+    rest = np.zeros(3)
+    parent_rot = np.eye(3)
+    for j in above:
+        rest = rest + parent_rot @ skeleton.offsets[j]
+        parent_rot = parent_rot @ local[0, j]
+    n_frames = len(positions)
+    local[:, pelvis] = parent_rot.T @ rotations
+    if pelvis == 0:
+        return positions, None
+    translations = np.broadcast_to(skeleton.offsets, (n_frames,) + skeleton.offsets.shape).copy()
+    root = np.broadcast_to(skeleton.offsets[0], (n_frames, 3)).copy()
+    if any(c.endswith("position") for c in skeleton.channels[pelvis]):
+        translations[:, pelvis] = (positions - rest) @ parent_rot
+    else:  # move the whole skeleton by its root instead
+        root = root + positions - (rest + parent_rot @ skeleton.offsets[pelvis])
+    return root, translations
+
+
+def solve_ik(trajectories: Trajectories, skeleton: Skeleton, chain_map: ChainMap | None = None,
+             *, limits: dict | str | None = None, reference: np.ndarray | None = None,
+             initial: np.ndarray | None = None, segment: int | None = None,
+             max_iter: int = 30, first_iter: int = 100, tol: float | None = None,
+             prior: float = 0.5) -> IKResult:
+    """Full-body motion from target trajectories, one IK controller per chain.
+
+    Parameters
+    ----------
+    trajectories : Trajectories
+        Head, hand, elbow and foot targets and the pelvis's world position and
+        orientation (:func:`synthesis.trajectories.extract_trajectories`, or generated).
+    skeleton : Skeleton
+        The body to animate; its rest offsets fix the bone lengths.
+    chain_map : ChainMap, optional
+        Detected from the joint names if None.
+    limits : dict or path, optional
+        Joint degrees of freedom and limits (default: the packaged data file).
+    reference : array of shape (J, 3, 3), optional
+        Local rotations of a standing posture that fixes the twist zeros
+        (:func:`synthesis.chains.body_model`); needed when the rest pose is not standing.
+    initial : array of shape (J, 3, 3), optional
+        Local rotations of a starting posture: its joints outside the chains are kept in
+        every frame (default: the neutral posture) and its chain angles, clipped to the
+        limits, start each segment instead of the standing guess.
+    segment : int, optional
+        Frames per warm-started run (:func:`solve_in_pelvis_frame`); default
+        ``clip(F // 64, 2, 16)``, so each batched solve holds at least ~64 postures.
+    max_iter, first_iter : int
+        LM iterations at most per warm-started posture and per segment start.
+    tol : float, optional, file unit
+        Target distance at which a posture is done; default 1e-4 leg lengths.
+    prior : float
+        Gain of the standing-posture prior in the null space of the targets (0 to 1).
+
+    Returns
+    -------
+    IKResult
+    """
+    if not isinstance(trajectories, Trajectories):
+        raise TypeError(f"`trajectories` must be Trajectories, got {type(trajectories).__name__}")
+    _check_solver_options(segment, max_iter, first_iter, tol, prior)
+    chain_map = detect_chain_map(skeleton) if chain_map is None else chain_map
+    model = body_model(skeleton, chain_map, limits=limits, reference=reference)
+    n_frames = trajectories.n_frames
+    if initial is not None:
+        initial = np.asarray(initial, dtype=np.float64)
+        if initial.shape != (skeleton.n_joints, 3, 3):
+            raise ValueError(f"`initial` must have shape ({skeleton.n_joints}, 3, 3), "
+                             f"got {initial.shape}")
+    fixed = model.neutral.copy() if initial is None else initial.copy()
+    start = time.perf_counter()
+    root_r = np.asarray(trajectories.root_rotations, dtype=np.float64)
+    frame_r = np.asarray(trajectories.frame_rotations, dtype=np.float64)
+    to_pelvis = np.swapaxes(root_r, -1, -2) @ frame_r  # pelvis <- target frame
+    targets = {name: np.einsum("fij,fj->fi", to_pelvis, trajectories.targets[name])
+               for name in TARGET_ROLES}
+    if segment is None:
+        segment = int(np.clip(n_frames // 64, 2, 16))
+    solution = solve_in_pelvis_frame(
+        model, targets, fixed=fixed, segment=segment, max_iter=max_iter,
+        first_iter=first_iter, tol=1e-4 * _leg_length(model) if tol is None else tol,
+        prior=prior, initial=None if initial is None else _chain_angles(model, initial))
+    local = solution.local
+    root, translations = _place_pelvis(model, local, trajectories.root_positions, root_r)
+    motion = motion_from_local_rotations(skeleton, local, root, trajectories.frame_time,
+                                         translations=translations)
+    seconds = time.perf_counter() - start
+    return IKResult(motion=motion, errors=solution.errors, iterations=solution.iterations,
+                    angles=solution.angles, model=model, seconds=seconds)
+
+
+def _chain_angles(model: BodyModel, rotations: np.ndarray) -> dict[str, np.ndarray]:
+    """Angles (n,) of each chain in a posture (J, 3, 3), in the solvers' layout."""
+    angles = joint_angles(model, rotations[None])
+    out = {}
+    for name, specs in model.chains.items():
+        out[name] = np.concatenate([angles[s.role][0, [DOF_NAMES.index(d) for d in s.dofs]]
+                                    for s in specs])
+    return out
+
+
+def _summary(errors: np.ndarray) -> dict[str, float]:
+    return {"mean": float(np.mean(errors)), "p99": float(np.percentile(errors, 99)),
+            "max": float(np.max(errors))}
+
+
+def reconstruction_report(original: Motion, reconstructed: Motion,
+                          chain_map: ChainMap) -> dict:
+    """Joint-position errors of a reconstruction against the original motion.
+
+    Parameters
+    ----------
+    original, reconstructed : Motion
+        Same skeleton and frame count.
+    chain_map : ChainMap
+
+    Returns
+    -------
+    dict
+        ``targets``: ``{name: {mean, p99, max}}`` world distance in the file unit for
+        ``pelvis`` and every IK target; ``joints``: the same for every joint by name.
+    """
+    if original.n_frames != reconstructed.n_frames:
+        raise ValueError("`original` and `reconstructed` differ in frame count")
+    a, b = forward_kinematics(original), forward_kinematics(reconstructed)
+    dist = np.linalg.norm(a - b, axis=-1)
+    targets = {"pelvis": _summary(dist[:, chain_map["pelvis"]])}
+    targets.update({name: _summary(dist[:, chain_map[role]])
+                    for name, role in TARGET_ROLES.items()})
+    joints = {name: _summary(dist[:, j]) for j, name in enumerate(original.skeleton.names)}
+    return {"targets": targets, "joints": joints}
+
+
+def reconstruct(motion: Motion, *, chain_map: ChainMap | None = None,
+                limits: dict | str | None = None, **options) -> tuple[Motion, dict]:
+    """IK reconstruction of a motion from its own trajectories, with the error report.
+
+    The twist zeros come from the motion's most upright frame
+    (:func:`synthesis.chains.standing_frame`) when the rest pose is not standing.
+
+    Parameters
+    ----------
+    motion : Motion
+    chain_map : ChainMap, optional
+    limits : dict or path, optional
+    **options
+        Passed to :func:`solve_ik` (``segment``, ``max_iter``, ``tol``, ...).
+
+    Returns
+    -------
+    motion : Motion
+        The reconstruction, same skeleton.
+    report : dict
+        :func:`reconstruction_report` plus ``n_frames``, ``frames_per_second`` (of the
+        IK solve), ``seconds``, ``iterations_mean``, ``segment_starts_cold``.
+    """
+    if not isinstance(motion, Motion):
+        raise TypeError(f"`motion` must be a Motion, got {type(motion).__name__}")
+    chain_map = detect_chain_map(motion.skeleton) if chain_map is None else chain_map
+    trajectories = extract_trajectories(motion, chain_map)
+    rotations = local_transforms(motion)[0]
+    try:
+        body_model(motion.skeleton, chain_map, limits=limits)
+        reference = None
+    except ValueError:  # a rest pose that is not standing: use the recording's own
+        reference = rotations[standing_frame(motion.skeleton, chain_map, rotations)]
+    result = solve_ik(trajectories, motion.skeleton, chain_map, limits=limits,
+                      reference=reference, **options)
+    report = reconstruction_report(motion, result.motion, chain_map)
+    report.update(n_frames=motion.n_frames, frames_per_second=result.frames_per_second,
+                  seconds=result.seconds, iterations_mean=float(result.iterations.mean()))
+    return result.motion, report

@@ -20,6 +20,15 @@ Drawing uses OpenCV's anti-aliased primitives with 4 bits of sub-pixel precision
 (``shift=4``) so slow movements do not jump from pixel to pixel; the static floor is drawn
 once per clip. The frames stream to :func:`synthesis.encode.write_video` one at a time.
 
+Inputs are plain arrays (:func:`render_stick`: joint positions and parents;
+:func:`render_points`: named or stacked point trajectories). :func:`figure_from_motion`
+bridges from a :class:`~synthesis.skeleton.Motion`: forward kinematics
+(:mod:`synthesis.kinematics`) for the world positions, the chain map
+(:mod:`synthesis.mapping`) for the body (the pelvis and its descendants: a ground-level
+root joint above the pelvis is not drawn) and for the end effectors and the facing
+direction. :func:`fit_figure_framing` gives a study its one :class:`Framing`; both
+representations of a clip are framed on the whole body, so they match.
+
 Colours are RGB triples (0-255), as in CSS; OpenCV's BGR stays inside this module.
 """
 

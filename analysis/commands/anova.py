@@ -40,8 +40,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--correction",
         choices=sorted(_CORRECTIONS),
         default="auto",
-        help="Greenhouse-Geisser: if Mauchly rejects at --alpha (auto), "
-        "always, or never (default: auto)",
+        help="Greenhouse-Geisser: if Mauchly rejects at --alpha (auto), always, or never (default: auto)",
     )
     parser.add_argument(
         "--alpha",

@@ -81,7 +81,7 @@ STYLES: dict[str, EmotionStyle] = {
     "neutral": EmotionStyle(tempo=1.0, amplitude=1.0, expansiveness=0.0, trunk_pitch=0.0,
                             head_pitch=0.0, shoulder_raise=0.0, shoulder_forward=0.0,
                             elbow_flex=0.0, smoothing=0.04, timing_jitter=0.03, tremor=0.0),
-    "relaxedness": EmotionStyle(tempo=0.85, amplitude=0.95, expansiveness=4.0,
+    "relaxedness": EmotionStyle(tempo=0.8, amplitude=0.9, expansiveness=4.0,
                                 trunk_pitch=2.0, head_pitch=3.0, shoulder_raise=-3.0,
                                 shoulder_forward=0.0, elbow_flex=-3.0, smoothing=0.10,
                                 timing_jitter=0.02, tremor=0.0),

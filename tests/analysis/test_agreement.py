@@ -6,9 +6,8 @@ import krippendorff
 import numpy as np
 import pandas as pd
 import pytest
-from statsmodels.stats.inter_rater import fleiss_kappa
-
 from sklearn.metrics import cohen_kappa_score
+from statsmodels.stats.inter_rater import fleiss_kappa
 
 from analysis.agreement import (
     METHODS,
@@ -35,9 +34,14 @@ def _group(name: str) -> pd.DataFrame:
                     valence = 8 - valence
                 rows.append(
                     {
-                        "group": name, "participant": f"{name}-{rater}", "clip": clip,
-                        "repetition": rep, "intended_emotion": intended,
-                        "chosen_emotion": chosen, "valence": float(valence), "arousal": 4.0,
+                        "group": name,
+                        "participant": f"{name}-{rater}",
+                        "clip": clip,
+                        "repetition": rep,
+                        "intended_emotion": intended,
+                        "chosen_emotion": chosen,
+                        "valence": float(valence),
+                        "arousal": 4.0,
                     }
                 )
     return pd.DataFrame(rows)
@@ -114,7 +118,10 @@ def test_missing_answers_shrink_the_items(responses):
 
 def test_every_method_separates_random_clickers():
     sim = simulate_responses(
-        n_per_group=15, groups=["a", "b"], labels=LABELS + ["fear"], random_clicker_share=0.2,
+        n_per_group=15,
+        groups=["a", "b"],
+        labels=LABELS + ["fear"],
+        random_clicker_share=0.2,
         rng=np.random.default_rng(11),
     )
     assert sim.random_clickers

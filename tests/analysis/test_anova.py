@@ -111,9 +111,7 @@ def test_anxiety_matches_r_car_anova(anxiety):
     # "if necessary": Mauchly p = 0.079 > 0.05, so no correction; at alpha = 0.1 there is one
     assert not res.corrected
     assert res.p["time"] == t.loc["time", "p_unc"]
-    strict = mixed_anova(
-        anxiety, dv="score", within="time", between="group", subject="id", alpha=0.1
-    )
+    strict = mixed_anova(anxiety, dv="score", within="time", between="group", subject="id", alpha=0.1)
     assert strict.corrected and strict.p["time"] == pytest.approx(3.4846e-39, rel=1e-3)
     never = mixed_anova(
         anxiety,
@@ -215,3 +213,19 @@ def test_as_dict_is_plain_json():
     assert res["effects"][0]["eps"] is None
     assert set(res["sphericity"]) == {"W", "chi2", "df", "p"}
     assert all(type(v) in (int, float, str, type(None)) for e in res["effects"] for v in e.values())
+
+
+def test_categorical_columns_with_unused_levels():
+    df = pingouin.read_dataset("mixed_anova")
+    cat = df.copy()
+    cat[["Time", "Group", "Subject"]] = cat[["Time", "Group", "Subject"]].astype("category")
+    cat["Time"] = cat["Time"].cat.add_categories("Casper")
+    cat["Group"] = cat["Group"].cat.add_categories("The Friendly Ghost")
+    ours = mixed_anova(cat, correction=True, **SCORES)
+    plain = mixed_anova(df, correction=True, **SCORES)
+    np.testing.assert_allclose(
+        ours.table.drop(columns="source").to_numpy(dtype=float),
+        plain.table.drop(columns="source").to_numpy(dtype=float),
+        rtol=1e-12,
+    )
+    assert ours.n_subjects == {"Control": 30, "Meditation": 30}

@@ -12,27 +12,29 @@ import pingouin
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
-KEYS = ["source", "df1", "df2", "F", "p_unc", "eps", "df1_gg", "df2_gg", "p_gg", "n2", "np2",
-        "ges"]
+KEYS = ["source", "df1", "df2", "F", "p_unc", "eps", "df1_gg", "df2_gg", "p_gg", "n2", "np2", "ges"]
 
 
 def _run(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "analysis", "anova", *map(str, args)],
-                          cwd=ROOT, capture_output=True, text=True, timeout=120)
+    return subprocess.run(
+        [sys.executable, "-m", "analysis", "anova", *map(str, args)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
 
 
 @pytest.fixture(scope="module")
 def anxiety_csv(oracles_dir, tmp_path_factory) -> Path:
     wide = pd.read_csv(oracles_dir / "anxiety.csv")
     path = tmp_path_factory.mktemp("cli") / "anxiety_long.csv"
-    wide.melt(id_vars=["id", "group"], var_name="time", value_name="score").to_csv(path,
-                                                                                    index=False)
+    wide.melt(id_vars=["id", "group"], var_name="time", value_name="score").to_csv(path, index=False)
     return path
 
 
 def test_prints_the_oracle_as_json(anxiety_csv):
-    done = _run(anxiety_csv, "--dv", "score", "--within", "time", "--between", "group",
-                "--subject", "id")
+    done = _run(anxiety_csv, "--dv", "score", "--within", "time", "--between", "group", "--subject", "id")
     assert done.returncode == 0, done.stderr
     out = json.loads(done.stdout)
     assert list(out) == ["effects", "sphericity"]
@@ -75,8 +77,7 @@ def test_correction_and_alpha_options(tmp_path):
 def test_bad_input_is_one_line(tmp_path, frame, message):
     path = tmp_path / "bad.csv"
     frame(pingouin.read_dataset("mixed_anova")).to_csv(path, index=False)
-    done = _run(path, "--dv", "Scores", "--within", "Time", "--between", "Group", "--subject",
-                "Subject")
+    done = _run(path, "--dv", "Scores", "--within", "Time", "--between", "Group", "--subject", "Subject")
     assert done.returncode == 2
     assert done.stdout == ""
     assert len(done.stderr.strip().splitlines()) == 1
@@ -95,6 +96,5 @@ def test_missing_cell_policy(tmp_path):
 
 
 def test_missing_file():
-    done = _run("/nonexistent/data.csv", "--dv", "a", "--within", "b", "--between", "c",
-                "--subject", "d")
+    done = _run("/nonexistent/data.csv", "--dv", "a", "--within", "b", "--between", "c", "--subject", "d")
     assert done.returncode == 2 and "no such file" in done.stderr

@@ -28,18 +28,24 @@ GROUPS = ("original", "synthesized")
 @pytest.fixture(scope="module")
 def result():
     sim = simulate_responses(
-        n_per_group=25, groups=GROUPS, labels=LABELS, clips_per_emotion=3,
-        effect={"accuracy": {("synthesized", "joy"): -2.5}}, rng=np.random.default_rng(11),
+        n_per_group=25,
+        groups=GROUPS,
+        labels=LABELS,
+        clips_per_emotion=3,
+        effect={"accuracy": {("synthesized", "joy"): -2.5}},
+        rng=np.random.default_rng(11),
     )
     return run_analysis(sim.responses, labels=list(LABELS))
 
 
 def _long():
-    return pd.DataFrame({
-        "intended_emotion": ["a"] * 4 + ["b"] * 4,
-        "group": ["x", "x", "y", "y"] * 2,
-        "accuracy": [0.2, 0.4, 0.5, 0.9, 1.0, 0.6, 0.3, 0.3],
-    })
+    return pd.DataFrame(
+        {
+            "intended_emotion": ["a"] * 4 + ["b"] * 4,
+            "group": ["x", "x", "y", "y"] * 2,
+            "accuracy": [0.2, 0.4, 0.5, 0.9, 1.0, 0.6, 0.3, 0.3],
+        }
+    )
 
 
 def test_bar_summary_is_mean_and_standard_error_or_t_interval():
@@ -47,8 +53,7 @@ def test_bar_summary_is_mean_and_standard_error_or_t_interval():
     assert se.loc[("a", "y"), "mean"] == pytest.approx(0.7)
     assert se.loc[("a", "y"), "err"] == pytest.approx(stats.sem([0.5, 0.9]))
     assert se.loc[("b", "x"), "n"] == 2
-    ci = bar_summary(_long(), dv="accuracy", error="ci95").set_index(
-        ["intended_emotion", "group"])
+    ci = bar_summary(_long(), dv="accuracy", error="ci95").set_index(["intended_emotion", "group"])
     half = stats.t.ppf(0.975, 1) * stats.sem([0.2, 0.4])
     assert ci.loc[("a", "x"), "err"] == pytest.approx(half)
     with pytest.raises(ValueError, match="`error` must be one of"):
@@ -60,10 +65,16 @@ def test_bar_summary_is_mean_and_standard_error_or_t_interval():
 def test_brackets_and_chance_line_are_drawn_from_the_tables():
     fig = Figure()
     ax = fig.subplots()
-    pairs = pd.DataFrame({"level": ["a"], "A": ["x"], "B": ["y"], "p_adj": [0.003],
-                          "stars": ["**"]})
-    grouped_bars(ax, bar_summary(_long(), dv="accuracy"), labels=["a", "b"], groups=["x", "y"],
-                 pairs=pairs, chance=0.5, ylim=(0.0, 1.0))
+    pairs = pd.DataFrame({"level": ["a"], "A": ["x"], "B": ["y"], "p_adj": [0.003], "stars": ["**"]})
+    grouped_bars(
+        ax,
+        bar_summary(_long(), dv="accuracy"),
+        labels=["a", "b"],
+        groups=["x", "y"],
+        pairs=pairs,
+        chance=0.5,
+        ylim=(0.0, 1.0),
+    )
     assert len(ax.patches) == 4  # 2 emotions x 2 groups
     heights = sorted(round(p.get_height(), 6) for p in ax.patches)
     assert heights == [0.3, 0.3, 0.7, 0.8]
@@ -76,12 +87,13 @@ def test_brackets_and_chance_line_are_drawn_from_the_tables():
 
 
 def test_significant_pairs_keep_between_group_t_tests_within_emotions(result):
-    pairs = significant_pairs(result.posthoc, dv="accuracy", between="group",
-                              labels=result.labels)
-    rows = result.posthoc[(result.posthoc["dv"] == "accuracy")
-                          & (result.posthoc["factor"] == "group")
-                          & (result.posthoc["test"] == "t-test")
-                          & (result.posthoc["level"] != "all")]
+    pairs = significant_pairs(result.posthoc, dv="accuracy", between="group", labels=result.labels)
+    rows = result.posthoc[
+        (result.posthoc["dv"] == "accuracy")
+        & (result.posthoc["factor"] == "group")
+        & (result.posthoc["test"] == "t-test")
+        & (result.posthoc["level"] != "all")
+    ]
     assert sorted(pairs["level"]) == sorted(rows.loc[rows["p_adj"] < 0.05, "level"])
     assert "joy" in set(pairs["level"])  # the planted drop
 
@@ -92,8 +104,7 @@ def test_accuracy_figure_reads_like_figure_6(result):
     assert len(ax.patches) == len(LABELS) * len(GROUPS)
     assert [t.get_text() for t in ax.get_xticklabels()] == list(LABELS)
     assert any(np.allclose(line.get_ydata(), 1 / len(LABELS)) for line in ax.lines)
-    n_sig = len(significant_pairs(result.posthoc, dv="accuracy", between="group",
-                                  labels=result.labels))
+    n_sig = len(significant_pairs(result.posthoc, dv="accuracy", between="group", labels=result.labels))
     assert len(ax.texts) == n_sig >= 1
     assert [t.get_text() for t in ax.get_legend().get_texts()][-2:] == list(GROUPS)
 

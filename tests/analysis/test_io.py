@@ -14,9 +14,7 @@ LABELS = ["anger", "joy", "sadness"]
 
 @pytest.fixture()
 def export() -> pd.DataFrame:
-    sim = simulate_responses(
-        n_per_group=3, groups=["a", "b"], labels=LABELS, rng=np.random.default_rng(7)
-    )
+    sim = simulate_responses(n_per_group=3, groups=["a", "b"], labels=LABELS, rng=np.random.default_rng(7))
     return sim.responses
 
 
@@ -30,9 +28,7 @@ def test_round_trip_through_csv_keeps_types(export, tmp_path):
     assert loaded["valence"].dtype == float
     assert str(loaded["served_at"].dt.tz) == "UTC"
     assert (loaded["answered_at"] > loaded["served_at"]).all()
-    pd.testing.assert_series_equal(
-        loaded["correct"], export["correct"], check_names=False, check_dtype=False
-    )
+    pd.testing.assert_series_equal(loaded["correct"], export["correct"], check_names=False, check_dtype=False)
 
 
 def test_frame_is_copied_not_modified(export):

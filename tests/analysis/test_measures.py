@@ -33,14 +33,25 @@ def _export() -> pd.DataFrame:
             valence, arousal = RATINGS[chosen]
             rows.append(
                 {
-                    "study": "s", "group": {"p1": "g1", "p2": "g2"}[participant],
-                    "participant": participant, "age": 30, "gender": "female", "clip": clip,
-                    "intended_emotion": intended, "source": "mocap",
-                    "representation": "stick-figure", "repetition": rep,
-                    "position": len(rows) + 1, "chosen_emotion": chosen,
-                    "correct": chosen == intended, "valence": valence + rep - 1,
-                    "arousal": arousal, "response_ms": 2000, "watched_to_end": True,
-                    "served_at": "2026-01-01T10:00:00Z", "answered_at": "2026-01-01T10:00:05Z",
+                    "study": "s",
+                    "group": {"p1": "g1", "p2": "g2"}[participant],
+                    "participant": participant,
+                    "age": 30,
+                    "gender": "female",
+                    "clip": clip,
+                    "intended_emotion": intended,
+                    "source": "mocap",
+                    "representation": "stick-figure",
+                    "repetition": rep,
+                    "position": len(rows) + 1,
+                    "chosen_emotion": chosen,
+                    "correct": chosen == intended,
+                    "valence": valence + rep - 1,
+                    "arousal": arousal,
+                    "response_ms": 2000,
+                    "watched_to_end": True,
+                    "served_at": "2026-01-01T10:00:00Z",
+                    "answered_at": "2026-01-01T10:00:05Z",
                 }
             )
     return load_responses(pd.DataFrame(rows))
@@ -52,9 +63,7 @@ def export() -> pd.DataFrame:
 
 
 def test_participant_measures(export):
-    m = measures.participant_measures(export, labels=LABELS).set_index(
-        ["participant", "intended_emotion"]
-    )
+    m = measures.participant_measures(export, labels=LABELS).set_index(["participant", "intended_emotion"])
     assert m.columns.tolist() == ["group", "accuracy", "valence", "arousal", "n"]
     assert m.loc[("p1", "joy"), "accuracy"] == 0.5  # one of two presentations right
     assert m.loc[("p1", "anger"), "accuracy"] == 1.0
@@ -75,9 +84,7 @@ def test_missing_cell_is_an_explicit_row(export):
 def test_confusion_matrix(export):
     cm = measures.confusion_matrix(export, labels=LABELS)
     assert set(cm) == {"g1", "g2"}
-    np.testing.assert_array_equal(
-        cm["g1"].to_numpy(), [[1.0, 0.0, 0.0], [0.5, 0.5, 0.0], [0.0, 0.0, 1.0]]
-    )
+    np.testing.assert_array_equal(cm["g1"].to_numpy(), [[1.0, 0.0, 0.0], [0.5, 0.5, 0.0], [0.0, 0.0, 1.0]])
     counts = measures.confusion_matrix(export, labels=LABELS, normalize=False)
     assert counts["g2"].loc["joy", "anger"] == 2
     assert cm["g1"].index.name == "intended_emotion"
@@ -126,9 +133,7 @@ def test_accuracy_vs_chance_ttest_on_participants():
     from analysis.simulate import simulate_responses
 
     sim = simulate_responses(n_per_group=6, groups=["a", "b"], labels=LABELS, rng=rng)
-    t = measures.accuracy_vs_chance(sim.responses, labels=LABELS).set_index(
-        ["group", "intended_emotion"]
-    )
+    t = measures.accuracy_vs_chance(sim.responses, labels=LABELS).set_index(["group", "intended_emotion"])
     m = measures.participant_measures(sim.responses, labels=LABELS)
     acc = m[(m["group"] == "a") & (m["intended_emotion"] == "joy")]["accuracy"]
     expected = stats.ttest_1samp(acc, 1 / 3, alternative="greater")
@@ -137,9 +142,7 @@ def test_accuracy_vs_chance_ttest_on_participants():
 
 
 def test_unbiased_hit_rate(export):
-    hu = measures.unbiased_hit_rate(export, labels=LABELS).set_index(
-        ["participant", "intended_emotion"]
-    )
+    hu = measures.unbiased_hit_rate(export, labels=LABELS).set_index(["participant", "intended_emotion"])
     # p1: anger shown 2, answered 3 times (2 right): Hu = 2^2 / (2 * 3) = 2/3
     assert hu.loc[("p1", "anger"), "hu"] == pytest.approx(2 / 3)
     # joy: 1 hit, shown 2, answered 1: Hu = 1 / 2

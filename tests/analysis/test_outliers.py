@@ -55,7 +55,12 @@ def test_filter_within_each_group(scores):
 def test_exclusion_log(scores):
     log = exclusion_log(tukey_filter(scores))
     assert log.columns.tolist() == [
-        "participant", "group", "score", "fence_low", "fence_high", "reason",
+        "participant",
+        "group",
+        "score",
+        "fence_low",
+        "fence_high",
+        "reason",
     ]
     assert log.set_index("participant")["reason"].to_dict() == {
         "a6": "below the lower fence",

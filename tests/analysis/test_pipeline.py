@@ -30,9 +30,15 @@ EFFECT = {
 
 @pytest.fixture(scope="module")
 def study():
-    return simulate_responses(n_per_group=30, groups=GROUPS, labels=LABELS,
-                              clips_per_emotion=3, effect=EFFECT, random_clicker_share=0.15,
-                              rng=np.random.default_rng(7))
+    return simulate_responses(
+        n_per_group=30,
+        groups=GROUPS,
+        labels=LABELS,
+        clips_per_emotion=3,
+        effect=EFFECT,
+        random_clicker_share=0.15,
+        rng=np.random.default_rng(7),
+    )
 
 
 @pytest.fixture(scope="module")
@@ -44,8 +50,7 @@ def _by_hand(responses, *, k=1.5):
     """The pipeline's steps, called one by one."""
     scores = participant_agreement(responses, method="loo-kappa", group_col="group")
     filtered = tukey_filter(scores, score_col="score", group_col="group", k=k)
-    kept = responses[~responses["participant"].isin(filtered.loc[filtered["excluded"],
-                                                                  "participant"])]
+    kept = responses[~responses["participant"].isin(filtered.loc[filtered["excluded"], "participant"])]
     return filtered, participant_measures(kept, labels=list(LABELS))
 
 
@@ -54,13 +59,15 @@ def test_anova_table_equals_mixed_anova_on_the_same_data(study, result):
     assert list(result.anova_table.columns) == list(ANOVA_COLUMNS)
     assert result.anova_table["dv"].tolist() == [dv for dv in DVS for _ in range(3)]
     for dv in DVS:
-        expected = mixed_anova(measures, dv=dv, within="intended_emotion", between="group",
-                               subject="participant").table
+        expected = mixed_anova(
+            measures, dv=dv, within="intended_emotion", between="group", subject="participant"
+        ).table
         got = result.anova_table[result.anova_table["dv"] == dv].drop(columns="dv")
         pd.testing.assert_frame_equal(got.reset_index(drop=True), expected)
     flags = result.participants.set_index("participant")["excluded"]
     assert flags.sort_index().tolist() == (
-        filtered.set_index("participant")["excluded"].sort_index().tolist())
+        filtered.set_index("participant")["excluded"].sort_index().tolist()
+    )
 
 
 def test_recovers_the_planted_interaction_and_flags_random_clickers(study, result):
@@ -93,14 +100,15 @@ def test_tables_cover_the_retained_participants_only(result):
 
 def test_other_between_column_names_the_factor(study, result):
     renamed = study.responses.assign(
-        condition=study.responses["group"].map({"original": "mocap", "synthesized": "lgb"}))
+        condition=study.responses["group"].map({"original": "mocap", "synthesized": "lgb"})
+    )
     other = run_analysis(renamed, between="condition", labels=list(LABELS))
     assert other.between == "condition"
-    assert other.anova_table["source"].tolist()[:3] == ["condition", "intended_emotion",
-                                                        "interaction"]
+    assert other.anova_table["source"].tolist()[:3] == ["condition", "intended_emotion", "interaction"]
     numbers = ["F", "p_unc", "np2", "ges"]
-    assert np.allclose(other.anova_table[numbers].to_numpy(),
-                       result.anova_table[numbers].to_numpy(), equal_nan=True)
+    assert np.allclose(
+        other.anova_table[numbers].to_numpy(), result.anova_table[numbers].to_numpy(), equal_nan=True
+    )
 
 
 @pytest.mark.parametrize("correction, expected", [("always", True), ("never", False)])
@@ -119,8 +127,7 @@ def test_listwise_deletion_of_a_missing_rating_cell(study, result):
     assert who in res.retained
     assert res.listwise["valence"] == (who,)
     assert res.listwise["accuracy"] == ()
-    assert res.anova["valence"].table["df2"].iloc[0] == (
-        res.anova["accuracy"].table["df2"].iloc[0] - 1)
+    assert res.anova["valence"].table["df2"].iloc[0] == (res.anova["accuracy"].table["df2"].iloc[0] - 1)
 
 
 def _drop_cell(frame):
@@ -134,8 +141,10 @@ def _drop_cell(frame):
         (lambda f: f.assign(group="original"), "only one group"),
         (lambda f: f.drop(columns="valence"), "missing columns valence"),
         (_drop_cell, "missing cell"),
-        (lambda f: f.assign(valence=f["valence"].astype(object).where(f.index != 3, "high")),
-         "valence must be numeric"),
+        (
+            lambda f: f.assign(valence=f["valence"].astype(object).where(f.index != 3, "high")),
+            "valence must be numeric",
+        ),
     ],
 )
 def test_bad_exports_raise_one_clear_valueerror(study, make, message):

@@ -36,7 +36,10 @@ def test_columns_and_families(table):
     within = table[table["factor"] == "Time"]
     # 4 time points -> 6 pairs, per group (3) and pooled
     assert within.groupby("level").size().to_dict() == {
-        "Control": 6, "Meditation": 6, "Therapy": 6, "all": 6,
+        "Control": 6,
+        "Meditation": 6,
+        "Therapy": 6,
+        "all": 6,
     }
     between = table[table["factor"] == "Group"]
     # 3 groups -> 3 pairs, Tukey and t-test, per time point (4) and on subject means
@@ -62,8 +65,9 @@ def test_tukey_matches_statsmodels(table):
     df = pingouin.read_dataset("mixed_anova_unbalanced")
     cell = df[df["Time"] == "T2"]
     sm = pairwise_tukeyhsd(cell["Scores"], cell["Group"])
-    expected = dict(zip(zip(sm.groupsunique[sm._multicomp.pairindices[0]],
-                            sm.groupsunique[sm._multicomp.pairindices[1]]), sm.pvalues))
+    first, second = sm._multicomp.pairindices
+    pairs = zip(sm.groupsunique[first], sm.groupsunique[second], strict=True)
+    expected = dict(zip(pairs, sm.pvalues, strict=True))
     rows = table[(table["test"] == "Tukey HSD") & (table["level"] == "T2")]
     assert len(rows) == 3
     for row in rows.itertuples():
@@ -77,8 +81,12 @@ def test_group_comparison_on_subject_means(table):
     x = means.loc[means["Group"] == "Control", "Scores"]
     y = means.loc[means["Group"] == "Therapy", "Scores"]
     expected = stats.ttest_ind(x, y)
-    row = table[(table["test"] == "t-test") & (table["level"] == "all")
-                & (table["A"] == "Control") & (table["B"] == "Therapy")].iloc[0]
+    row = table[
+        (table["test"] == "t-test")
+        & (table["level"] == "all")
+        & (table["A"] == "Control")
+        & (table["B"] == "Therapy")
+    ].iloc[0]
     assert row["statistic"] == pytest.approx(expected.statistic)
     assert row["p_adj"] == pytest.approx(min(1.0, 3 * expected.pvalue))
 

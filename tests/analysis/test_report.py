@@ -35,8 +35,14 @@ FIGURES = ("accuracy", "ratings", "confusion_1", "confusion_2")
 
 
 def _simulate(seed=5, labels=LABELS, groups=GROUPS, effect=EFFECT, n=25):
-    return simulate_responses(n_per_group=n, groups=groups, labels=labels, clips_per_emotion=2,
-                              effect=effect, rng=np.random.default_rng(seed)).responses
+    return simulate_responses(
+        n_per_group=n,
+        groups=groups,
+        labels=labels,
+        clips_per_emotion=2,
+        effect=effect,
+        rng=np.random.default_rng(seed),
+    ).responses
 
 
 @pytest.fixture(scope="module")
@@ -84,13 +90,17 @@ def test_anova_csv_equals_mixed_anova_on_the_same_data(export, written):
     table = pd.read_csv(written[0] / "anova.csv")
     numbers = [c for c in ANOVA_COLUMNS if c not in ("dv", "source")]
     for dv in ("accuracy", "valence", "arousal"):
-        expected = mixed_anova(measures, dv=dv, within="intended_emotion", between="group",
-                               subject="participant").table
+        expected = mixed_anova(
+            measures, dv=dv, within="intended_emotion", between="group", subject="participant"
+        ).table
         got = table[table["dv"] == dv]
         assert got["source"].tolist() == expected["source"].tolist()
-        np.testing.assert_allclose(got[numbers].to_numpy(dtype=float),
-                                   expected[numbers].to_numpy(dtype=float), rtol=1e-12,
-                                   equal_nan=True)
+        np.testing.assert_allclose(
+            got[numbers].to_numpy(dtype=float),
+            expected[numbers].to_numpy(dtype=float),
+            rtol=1e-12,
+            equal_nan=True,
+        )
     participants = pd.read_csv(written[0] / "participants.csv").set_index("participant")
     expected = scores.set_index("participant").loc[participants.index]
     assert participants["excluded"].tolist() == expected["excluded"].tolist()
@@ -110,8 +120,16 @@ def test_html_holds_the_tables_and_embedded_figures_and_no_links(result, page):
     assert not re.search(r"https?:", page)
     assert not re.search(r"""(src|href)=["'](?!data:)""", page)
     assert "<script" not in page.lower()
-    for section in ("Design and sample", "Exclusions", "Mixed ANOVAs", "Confusion matrices",
-                    "Per-clip accuracy", "Methods", "age M (SD)", "female"):
+    for section in (
+        "Design and sample",
+        "Exclusions",
+        "Mixed ANOVAs",
+        "Confusion matrices",
+        "Per-clip accuracy",
+        "Methods",
+        "age M (SD)",
+        "female",
+    ):
         assert section in page
     assert "listwise deletion" in page
 
@@ -123,9 +141,12 @@ def test_gg_corrected_effects_are_marked(result):
         assert marked.tolist() == [False, res.corrected, res.corrected]
         if res.corrected:
             effect = res.table.set_index("source").loc["intended_emotion"]
-            assert f"F({effect.df1_gg:.2f}, {effect.df2_gg:.2f})" in rows.loc[
-                (rows["Dependent variable"] == dv) & (rows["Effect"] == "Emotion"),
-                "F(df1, df2)"].iloc[0]
+            assert (
+                f"F({effect.df1_gg:.2f}, {effect.df2_gg:.2f})"
+                in rows.loc[
+                    (rows["Dependent variable"] == dv) & (rows["Effect"] == "Emotion"), "F(df1, df2)"
+                ].iloc[0]
+            )
 
 
 def test_methods_state_the_correction_actually_applied_and_the_rule(export, result):
@@ -142,17 +163,19 @@ def test_methods_state_the_correction_actually_applied_and_the_rule(export, resu
     assert "R type 7" in text
     assert f"{result.n_excluded} of {len(result.participants)} participants" in text
     assert "listwise deletion" in text
-    for name, module in (("pandas", pd), ("numpy", np), ("scipy", scipy),
-                         ("pingouin", pingouin)):
+    for name, module in (("pandas", pd), ("numpy", np), ("scipy", scipy), ("pingouin", pingouin)):
         assert f"{name} {module.__version__}" in text
     assert f"Python {sys.version.split()[0]}" in text
     assert "statsmodels" in text
 
 
-@pytest.mark.parametrize("correction, phrase", [
-    ("always", "the correction was applied as requested for every analysis"),
-    ("never", "no correction was applied, as requested"),
-])
+@pytest.mark.parametrize(
+    "correction, phrase",
+    [
+        ("always", "the correction was applied as requested for every analysis"),
+        ("never", "no correction was applied, as requested"),
+    ],
+)
 def test_methods_follow_the_requested_rule(export, correction, phrase):
     res = run_analysis(export, labels=list(LABELS), correction=correction, k=3.0)
     text = methods_paragraph(res)
@@ -162,8 +185,7 @@ def test_methods_follow_the_requested_rule(export, correction, phrase):
 
 def test_user_strings_are_escaped(tmp_path):
     evil = "<script>alert(1)</script>"
-    data = _simulate(labels=("anger", evil, "a$b&c"), groups=("<b>g1</b>", "g2"),
-                     effect=None, n=12)
+    data = _simulate(labels=("anger", evil, "a$b&c"), groups=("<b>g1</b>", "g2"), effect=None, n=12)
     res = run_analysis(data)
     page = write_report(res, tmp_path)["report"].read_text(encoding="utf-8")
     assert evil not in page and "<b>g1</b>" not in page
@@ -174,8 +196,13 @@ def test_user_strings_are_escaped(tmp_path):
 
 
 def _cli(*args, cwd=ROOT):
-    return subprocess.run([sys.executable, "-m", "analysis", "report", *map(str, args)],
-                          capture_output=True, text=True, cwd=cwd, timeout=300)
+    return subprocess.run(
+        [sys.executable, "-m", "analysis", "report", *map(str, args)],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        timeout=300,
+    )
 
 
 def test_cli_writes_the_report(export, tmp_path):
@@ -186,8 +213,7 @@ def test_cli_writes_the_report(export, tmp_path):
     renamed = pd.read_csv(export).rename(columns={"study": "study"})
     renamed["condition"] = renamed["group"].map({"original": "mocap", "synthesized": "lgb"})
     renamed.to_csv(tmp_path / "cond.csv", index=False)
-    run = _cli(tmp_path / "cond.csv", "--out", tmp_path / "cond", "--between", "condition",
-               "--no-figures")
+    run = _cli(tmp_path / "cond.csv", "--out", tmp_path / "cond", "--between", "condition", "--no-figures")
     assert run.returncode == 0, run.stderr
     table = pd.read_csv(tmp_path / "cond" / "anova.csv")
     assert table["source"].iloc[0] == "condition"
@@ -208,12 +234,15 @@ def _text_rating(f):
     return f
 
 
-@pytest.mark.parametrize("make, needle", [
-    (lambda f: f.drop(columns=["valence"]), "missing columns valence"),
-    (_one_group, "only one group"),
-    (_missing_cell, "missing cell"),
-    (_text_rating, "arousal must be numeric"),
-])
+@pytest.mark.parametrize(
+    "make, needle",
+    [
+        (lambda f: f.drop(columns=["valence"]), "missing columns valence"),
+        (_one_group, "only one group"),
+        (_missing_cell, "missing cell"),
+        (_text_rating, "arousal must be numeric"),
+    ],
+)
 def test_cli_bad_input_is_one_line_and_non_zero(export, tmp_path, make, needle):
     make(pd.read_csv(export)).to_csv(tmp_path / "bad.csv", index=False)
     run = _cli(tmp_path / "bad.csv", "--out", tmp_path / "out")
@@ -227,7 +256,8 @@ def test_cli_bad_input_is_one_line_and_non_zero(export, tmp_path, make, needle):
 def test_cli_bad_between_and_missing_file(export, tmp_path):
     run = _cli(export, "--out", tmp_path / "o", "--between", "cohort")
     assert run.returncode != 0 and run.stderr.strip().splitlines() == [
-        "error: between-subject column 'cohort' is not in the export"]
+        "error: between-subject column 'cohort' is not in the export"
+    ]
     run = _cli(tmp_path / "nope.csv", "--out", tmp_path / "o")
     assert run.returncode != 0 and len(run.stderr.strip().splitlines()) == 1
     assert "no such file" in run.stderr

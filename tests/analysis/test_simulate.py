@@ -39,16 +39,16 @@ def pipeline(responses: pd.DataFrame, labels=LABELS, dvs=("accuracy",)):
     kept = responses[responses["participant"].isin(flags.loc[~flags["excluded"], "participant"])]
     measures = participant_measures(kept, labels=labels)
     anovas = {
-        dv: mixed_anova(measures, dv=dv, within="intended_emotion", between="group",
-                        subject="participant")
+        dv: mixed_anova(measures, dv=dv, within="intended_emotion", between="group", subject="participant")
         for dv in dvs
     }
     return flags, anovas
 
 
 def test_export_format(seed):
-    sim = simulate_responses(n_per_group=4, groups=GROUPS, labels=LABELS, clips_per_emotion=3,
-                             rng=np.random.default_rng(seed))
+    sim = simulate_responses(
+        n_per_group=4, groups=GROUPS, labels=LABELS, clips_per_emotion=3, rng=np.random.default_rng(seed)
+    )
     r = sim.responses
     assert r.columns.tolist() == list(REQUIRED_COLUMNS)
     loaded = load_responses(r)
@@ -96,11 +96,15 @@ def test_bad_parameters(seed):
     with pytest.raises(ValueError, match="n_per_group"):
         simulate_responses(n_per_group=0, groups=GROUPS, labels=LABELS, rng=rng)
     with pytest.raises(ValueError, match="not a \\(group, emotion\\) pair"):
-        simulate_responses(n_per_group=2, groups=GROUPS, labels=LABELS, rng=rng,
-                           effect={"accuracy": {("nobody", "joy"): 1.0}})
+        simulate_responses(
+            n_per_group=2,
+            groups=GROUPS,
+            labels=LABELS,
+            rng=rng,
+            effect={"accuracy": {("nobody", "joy"): 1.0}},
+        )
     with pytest.raises(ValueError, match="random_clicker_share"):
-        simulate_responses(n_per_group=2, groups=GROUPS, labels=LABELS, rng=rng,
-                           random_clicker_share=1.0)
+        simulate_responses(n_per_group=2, groups=GROUPS, labels=LABELS, rng=rng, random_clicker_share=1.0)
 
 
 def test_pipeline_recovers_planted_interaction_and_flags_clickers(seed):
@@ -109,8 +113,9 @@ def test_pipeline_recovers_planted_interaction_and_flags_clickers(seed):
     n_sims, found = 10, {"accuracy": 0, "valence": 0}
     clickers = flagged_clickers = diligent = flagged_diligent = 0
     for _ in range(n_sims):
-        sim = simulate_responses(n_per_group=25, groups=GROUPS, labels=LABELS,
-                                 clips_per_emotion=5, effect=PLANTED, rng=rng)
+        sim = simulate_responses(
+            n_per_group=25, groups=GROUPS, labels=LABELS, clips_per_emotion=5, effect=PLANTED, rng=rng
+        )
         flags, anovas = pipeline(sim.responses, dvs=("accuracy", "valence"))
         for dv, res in anovas.items():
             found[dv] += bool(res.p["interaction"] < 0.05)
@@ -119,6 +124,11 @@ def test_pipeline_recovers_planted_interaction_and_flags_clickers(seed):
         flagged_clickers += (is_clicker & flags["excluded"]).sum()
         diligent += (~is_clicker).sum()
         flagged_diligent += (~is_clicker & flags["excluded"]).sum()
+    print(
+        f"planted interaction found in {found} of {n_sims} studies; random clickers "
+        f"flagged {flagged_clickers}/{clickers}, diligent raters flagged "
+        f"{flagged_diligent}/{diligent}"
+    )
     assert found == {"accuracy": n_sims, "valence": n_sims}
     assert clickers >= 30  # enough planted clickers for the recall to mean something
     assert flagged_clickers / clickers >= 0.9
@@ -135,7 +145,12 @@ def test_pipeline_false_positive_rate_under_the_null(seed):
         sim = simulate_responses(n_per_group=8, groups=GROUPS, labels=labels, rng=rng)
         _, anovas = pipeline(sim.responses, labels=labels)
         p[i] = anovas["accuracy"].p[["interaction", "group"]].to_numpy()
+    rates = (p < 0.05).mean(axis=0)
+    print(
+        f"null false-positive rate at 0.05 over {n_sims} studies: "
+        f"interaction {rates[0]:.3f}, group {rates[1]:.3f}"
+    )
     for hits in (p < 0.05).sum(axis=0):
         assert stats.binomtest(int(hits), n_sims, 0.05).pvalue > 0.001, hits
-    # the emotions do differ (clips differ in perceivability): the chain is not inert
-    assert np.isfinite(p).all()
+    # and the p-values of the interaction are uniform, not only right at 0.05
+    assert stats.kstest(p[:, 0], "uniform").pvalue > 0.001

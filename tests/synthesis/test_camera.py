@@ -152,3 +152,13 @@ def test_estimate_facing_from_a_left_right_pair():
 def test_bad_input_raises_naming_the_parameter(call, match):
     with pytest.raises(ValueError, match=match):
         call()
+
+
+def test_fit_on_a_list_is_one_camera_for_the_union():
+    a = _box_clip([0, 90, 0], [40, 180, 40], seed=6)
+    b = _box_clip([400, 90, 100], [40, 180, 40], seed=7)
+    cam = Camera.fit([a, b])
+    assert _inside(cam, a, 0.06 * cam.height - 1e-6) and _inside(cam, b, 0.06 * cam.height - 1e-6)
+    np.testing.assert_allclose(cam.target, clip_centre(np.concatenate([a, b])))
+    with pytest.raises(ValueError, match="empty list"):
+        Camera.fit([])

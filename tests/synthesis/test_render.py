@@ -318,12 +318,7 @@ def test_cli_refuses_bad_input_with_one_line(tmp_path, capsys):
     assert not (tmp_path / "o.webm").exists()
 
 
-def _need_mapping():
-    pytest.importorskip("synthesis.mapping", reason="synthesis/mapping.py is not written yet")
-
-
 def _bandai(bandai_dir, name):
-    _need_mapping()
     return read_bvh(bandai_dir / f"dataset-1_{name}_001.bvh")
 
 
@@ -346,7 +341,6 @@ def test_real_motion_becomes_a_figure_without_the_ground_root(bandai_dir):
 
 
 def test_shared_framing_frames_every_real_clip(bandai_dir):
-    _need_mapping()
     figures = [figure_from_motion(read_bvh(p)) for p in sorted(bandai_dir.glob("*.bvh"))]
     assert len(figures) == 20
     framing = fit_figure_framing(figures)

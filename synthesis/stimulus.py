@@ -1,0 +1,124 @@
+"""From a motion-capture file to a study clip: the steps the stimulus pipeline composes.
+
+The platform's Celery tasks call these with paths and JSON-ready parameters; each step is
+a thin composition of the library (BVH reading, IK reconstruction, LGB re-sampling,
+rendering, the expressiveness measure), so the web app never reaches into numerical code
+and the same steps can be run from a notebook.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from synthesis.bvh import read_bvh
+from synthesis.camera import Framing
+from synthesis.encode import probe_video
+from synthesis.expressiveness import expressiveness_scores, motion_features
+from synthesis.render import RenderStyle, figure_from_motion, fit_figure_framing, render_motion
+from synthesis.skeleton import Motion
+
+__all__ = [
+    "RESAMPLE_VERSION", "SOURCES", "load", "source_motion", "segment", "framing_for", "render",
+    "probe", "features", "observed_features", "score", "resample_to_bvh",
+]
+
+RESAMPLE_VERSION = "1"  # bump when the re-sampling changes, so keyed outputs are regenerated
+SOURCES = ("mocap", "ik", "resampled")
+
+
+def load(path: str | os.PathLike) -> Motion:
+    """Read a BVH file."""
+    return read_bvh(path)
+
+
+def source_motion(motion: Motion, source: str) -> Motion:
+    """Return the motion a clip of ``source`` shows: the capture, or its IK reconstruction."""
+    if source == "mocap" or source == "resampled":
+        return motion
+    if source == "ik":
+        from synthesis.ik import reconstruct
+
+        return reconstruct(motion)[0]
+    raise ValueError(f"`source` must be one of {SOURCES}, got {source!r}")
+
+
+def segment(motion: Motion, start: int, n_frames: int) -> Motion:
+    """Return frames ``start .. start + n_frames - 1`` of ``motion``."""
+    if not (0 <= start and n_frames >= 2 and start + n_frames <= motion.n_frames):
+        raise ValueError(
+            f"segment [{start}, {start + n_frames}) is outside the motion's {motion.n_frames} frames")
+    return Motion(motion.skeleton, motion.frame_time, motion.values[start:start + n_frames])
+
+
+def _style(size: Sequence[int]) -> RenderStyle:
+    width, height = (int(v) for v in size)
+    return dataclasses.replace(RenderStyle(), width=width, height=height)
+
+
+def framing_for(motions: Iterable[Motion], *, style: str = "stick", size: Sequence[int] = (640, 480)) -> dict:
+    """Return the one framing (as a JSON-ready dict) that fits every motion at one scale.
+
+    ``style`` is accepted for symmetry: both representations are framed on the whole body,
+    so a clip looks the same size as a stick figure and as points.
+    """
+    figures = [figure_from_motion(m) for m in motions]
+    if not figures:
+        raise ValueError("`motions` is empty")
+    return dataclasses.asdict(fit_figure_framing(figures, style=_style(size)))
+
+
+def render(motion: Motion, out: str | os.PathLike, *, style: str = "stick",
+           framing: Mapping | None = None, size: Sequence[int] = (640, 480),
+           poster: str | os.PathLike | None = None) -> dict:
+    """Render ``motion`` to ``out`` (.webm, atomically) with a poster; return the renditions."""
+    camera = Framing(**framing) if framing else None
+    result = render_motion(motion, Path(out), representation=style, camera=camera, style=_style(size),
+                           poster=poster)
+    return {kind: str(path) for kind, path in result.renditions.items()}
+
+
+def probe(path: str | os.PathLike) -> dict:
+    """Return width, height, fps, n_frames and duration_s of a video file."""
+    return dataclasses.asdict(probe_video(path))
+
+
+def _points(motion: Motion) -> dict[str, np.ndarray]:
+    figure = figure_from_motion(motion)
+    eff = figure.effectors
+    return {"pelvis": eff["pelvis"], "head": eff["head"], "hand_l": eff["hand_l"],
+            "hand_r": eff["hand_r"], "foot_l": eff["ankle_l"], "foot_r": eff["ankle_r"]}
+
+
+def features(motion: Motion) -> np.ndarray:
+    """Expressiveness features of a motion (see :mod:`synthesis.expressiveness`)."""
+    return motion_features(_points(motion), frame_time=motion.frame_time)
+
+
+def observed_features(labelled: Iterable[tuple[str, str | os.PathLike]]) -> dict[str, np.ndarray]:
+    """Features of observed recordings, grouped by emotion: ``{emotion: (m, d) array}``."""
+    grouped: dict[str, list[np.ndarray]] = {}
+    for emotion, path in labelled:
+        grouped.setdefault(emotion, []).append(features(load(path)))
+    return {e: np.array(v) for e, v in grouped.items()}
+
+
+def score(candidate_features: np.ndarray, observed: Mapping[str, np.ndarray], *, emotion: str) -> np.ndarray:
+    """Expressiveness scores of candidates of ``emotion`` (higher: more typical)."""
+    return expressiveness_scores(candidate_features, observed, emotion=emotion)
+
+
+def resample_to_bvh(paths: Sequence[str | os.PathLike], out: str | os.PathLike, *, n_frames: int,
+                    seed: int) -> dict:
+    """LGB re-sample the recordings of one emotion into ``n_frames`` new frames, then IK, to BVH."""
+    from synthesis.bvh import write_bvh
+    from synthesis.resample import resample_motions
+
+    motions = [load(p) for p in paths]
+    result = resample_motions(motions, n_frames=n_frames, seed=seed)
+    write_bvh(result.motion, out)
+    return dict(result.report)
