@@ -14,18 +14,21 @@ Crane & Fredrickson 2012; Carreno-Medrano et al. 2018; parameters in
 ============  =====  =========  =============  ==================  ========================
 emotion       tempo  amplitude  expansiveness  head / trunk        quality
 ============  =====  =========  =============  ==================  ========================
-happiness     1.25   1.35       +12 deg arms   up -8 / back -6     smooth
-relaxedness   0.80   0.90       +4 deg         slight forward      smoothest, loose
-sadness       0.72   0.60       -6 deg         down +20 / +14      smooth, shoulders drop
+happiness     1.25   1.35       +12 deg arms   up -8 / back -6     smooth, upright
+relaxedness   0.80   0.90       +4 deg         +3 / +2             smoothest, loose shoulders
+sadness       0.72   0.60       -6 deg         down +20 / +14      smooth, rounded shoulders
 stress        1.30   0.85       -9 deg         +4 / +5             tremor 8-12 Hz, irregular
-                                                                   timing, raised shoulders
+                                                                   timing, raised shoulders,
+                                                                   bent elbows
 ============  =====  =========  =============  ==================  ========================
 
 Repetitions differ by a per-clip random stream: tempo, amplitude, duration and reach
-targets vary by a few per cent, each joint drifts slowly by about a degree, gait and wave
-phases start anywhere. Clips last 4 to 8 s. Feet stay on the floor: the root height keeps
-the lowest sole point at ``y = 0`` and the stance foot of the walk does not slide
-(:mod:`synthesis.demo.grounding`).
+targets vary by a few per cent, each joint drifts slowly (about half a degree), gait and
+wave phases start anywhere. Clips last 4 to 8 s. Feet stay on the floor: the root height
+keeps the lowest sole point at ``y = 0`` (within a few mm) and the stance foot of the walk
+is locked (median slide under 1 cm/s) (:mod:`synthesis.demo.grounding`). Every posture lies
+inside the IK's joint limits (``synthesis/data/joint_limits.json``), knees bending in
+their hinge plane only. :mod:`synthesis.demo.measures` measures the emotion in a clip.
 
 Every curve is an array expression over all frames (no per-frame loop); the whole database
 (60 clips) takes a few seconds. Written by hand because no library generates expressive

@@ -5,9 +5,10 @@ Why these choices:
 * **WebM / VP8** (``'VP80'``) is the rendition every clip gets. The opencv-python wheels
   ship FFmpeg with libvpx but without an H.264 encoder (``'avc1'`` fails to open and
   ``'mp4v'`` writes MPEG-4 Part 2, which browsers do not play). VP8 rather than VP9:
-  on this kind of content (flat background, thin lines) both give files of the same size,
-  and VP8 encodes about 2.5 times faster (about 90 vs 37 frames/s at 640x480 on one core
-  of the development machine).
+  on this kind of content (flat background, thin lines) OpenCV's FFmpeg settings give both
+  the same file size and quality (764 kB for 10 s at 640x480, PSNR 40.6 vs 40.7 dB), and
+  VP8 encodes 2.5 to 5 times faster (``bench/bench_render.py``: 131 vs 25 frames per CPU
+  second). Chromium plays the VP8 files to their ``ended`` event.
 * **MP4 / H.264** is added only where the running OpenCV can open an ``'avc1'`` writer
   (probed once per process by :func:`h264_available`), so a build with H.264 gets the
   second ``<source>`` for free and the pip wheel is never asked for what it cannot do.

@@ -58,7 +58,7 @@ __all__ = ["TARGET_ROLES", "TARGET_WEIGHTS", "ChainSolver", "IKResult", "Posture
 # Targets of each chain and their weights: the hand is the arm's primary task, the elbow
 # a secondary one (both are reached exactly when they are consistent, as in a recording).
 TARGET_WEIGHTS = {
-    "torso": {"head": 1.0},
+    "torso": {"head": 1.0, "shoulder_l": 0.3, "shoulder_r": 0.3},
     "leg_l": {"foot_l": 1.0},
     "leg_r": {"foot_r": 1.0},
     "arm_l": {"hand_l": 1.0, "elbow_l": 0.5},
@@ -67,10 +67,22 @@ TARGET_WEIGHTS = {
 # The role whose joint position each target is.
 TARGET_ROLES = {"head": "head", "hand_l": "hand_l", "hand_r": "hand_r", "elbow_l": "elbow_l",
                 "elbow_r": "elbow_r", "foot_l": "ankle_l", "foot_r": "ankle_r"}
+# The torso also carries each shoulder joint to an upper arm's length from its elbow
+# target: the head alone leaves the chest's turn free, and a chest turned away puts the
+# elbow out of the clavicle's short reach. Such a *sphere* target is met anywhere on the
+# sphere of that radius around the given centre target.
+_SPHERES = {"shoulder_l": "elbow_l", "shoulder_r": "elbow_r"}
+_JOINT_ROLES = {**TARGET_ROLES, "shoulder_l": "shoulder_l", "shoulder_r": "shoulder_r"}
 # Starting angles of the first frame (degrees, left side): standing with the arms down,
 # knees and elbows slightly bent so the first steps bend them the right way.
 _STANDING_GUESS = {"shoulder": {"z": -75.0}, "elbow": {"x": 15.0}, "knee": {"x": -10.0},
                    "hip": {"x": 5.0}}
+# Which angles the posture prior pulls back to neutral (weight 1), in the null space of
+# the targets: the torso's share of a bend, the clavicles (the arm's redundancy is how
+# clavicle and shoulder share the reach) and the thigh's twist (the knee's swivel). The
+# shoulders, elbows, knees and the thigh's swing are fixed by the targets.
+# Kinds absent from the table have all their angles pulled.
+_PRIOR_PULLED = {"shoulder": (), "elbow": (), "knee": (), "hip": ("twist",)}
 
 
 @dataclass(frozen=True, eq=False)
@@ -100,6 +112,10 @@ class ChainSolver:
         For each controlled joint, the index of each angle in ``(x, z, twist)``.
     slices : tuple of slice, length S
         Columns of each controlled joint in the angle vector (length ``n``).
+    pulled : array of shape (G, n)
+        1.0 for the angles the posture prior pulls (:data:`_PRIOR_PULLED`).
+    radius : array of shape (G, T), file unit
+        Radius of each sphere target (:data:`_SPHERES`), 0 for a point target.
     lower, upper, standing : arrays of shape (G, n), radians
         Limits, and the standing posture that starts the first frame and that the
         posture prior pulls towards.
@@ -118,11 +134,13 @@ class ChainSolver:
     targets: tuple[tuple[str, ...], ...]
     target_path: np.ndarray
     weights: np.ndarray
+    radius: np.ndarray
     dof_axes: tuple[tuple[int, ...], ...]
     slices: tuple[slice, ...]
     lower: np.ndarray
     upper: np.ndarray
     standing: np.ndarray
+    pulled: np.ndarray
     frames: np.ndarray
     axes_t: np.ndarray
     offsets: np.ndarray
@@ -131,6 +149,12 @@ class ChainSolver:
     @property
     def n(self) -> int:
         return int(self.lower.shape[1])
+
+
+def _prior_weights(specs: tuple[JointSpec, ...]) -> np.ndarray:
+    """1.0 for each angle the posture prior pulls, 0.0 for the others, shape (n,)."""
+    return np.array([1.0 if dof in _PRIOR_PULLED.get(spec.kind, spec.dofs) else 0.0
+                     for spec in specs for dof in spec.dofs])
 
 
 def _standing(specs: tuple[JointSpec, ...], lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
@@ -147,7 +171,7 @@ def _single_solver(model: BodyModel, name: str) -> dict:
     """The fields of a one-chain :class:`ChainSolver`, per-joint arrays without group axis."""
     skeleton = model.skeleton
     specs = model.chains[name]
-    target_joints = [model.roles[TARGET_ROLES[t]] for t in TARGET_WEIGHTS[name]]
+    target_joints = [model.roles[_JOINT_ROLES[t]] for t in TARGET_WEIGHTS[name]]
     base = int(skeleton.parents[specs[0].joint])
     members: set[int] = set()
     for t in target_joints:
@@ -171,14 +195,28 @@ def _single_solver(model: BodyModel, name: str) -> dict:
         path_spec=np.array([spec_pos.get(j, -1) for j in path]),
         targets=tuple(TARGET_WEIGHTS[name]), target_path=target_path,
         weights=np.array(list(TARGET_WEIGHTS[name].values())),
+        radius=np.array([_sphere_radius(model, t) for t in TARGET_WEIGHTS[name]]),
         dof_axes=tuple(tuple(DOF_NAMES.index(d) for d in sp.dofs) for sp in specs),
         slices=tuple(slice(int(a), int(b)) for a, b in zip(starts[:-1], starts[1:], strict=True)),
         lower=lower, upper=upper, standing=_standing(specs, lower, upper),
+        pulled=_prior_weights(specs),
         frames=model.neutral[list(path)] @ model.axes[list(path)],
         axes_t=np.swapaxes(model.axes[list(path)], -1, -2),
         offsets=model.skeleton.offsets[list(path)],
         moves=np.array([_moves(path, path_parent, target_path, sp.joint) for sp in specs]),
     )
+
+
+def _sphere_radius(model: BodyModel, target: str) -> float:
+    """Upper-arm length for a sphere target (rest distance shoulder to elbow), else 0."""
+    if target not in _SPHERES:
+        return 0.0
+    skeleton = model.skeleton
+    joint, end = model.roles[_JOINT_ROLES[target]], model.roles[_JOINT_ROLES[_SPHERES[target]]]
+    length = np.zeros(3)
+    while end != joint:
+        length, end = length + skeleton.offsets[end], int(skeleton.parents[end])
+    return float(np.linalg.norm(length))
 
 
 def _group(parts: list[tuple[str, dict]]) -> ChainSolver:
@@ -192,7 +230,8 @@ def _group(parts: list[tuple[str, dict]]) -> ChainSolver:
         if not same:
             raise ValueError("the two sides differ in topology")
     stack = {key: np.stack([p[key] for _, p in parts])
-             for key in ("lower", "upper", "standing", "frames", "axes_t", "offsets")}
+             for key in ("lower", "upper", "standing", "pulled", "frames", "axes_t", "offsets",
+                         "radius")}
     return ChainSolver(
         names=tuple(name for name, _ in parts), specs=tuple(p["specs"] for _, p in parts),
         bases=np.array([p["base"] for _, p in parts]), paths=np.stack([p["path"] for _, p in parts]),
@@ -254,8 +293,8 @@ def _chain_fk(chain: ChainSolver, theta: np.ndarray, group: np.ndarray, base_r: 
 
     theta (B, n) angles, group (B,) index into the chain's groups, base_r (B, 3, 3) and
     base_p (B, 3) the base frame, fixed (B, P, 3, 3) local rotations of the path joints the
-    chain does not move. The Jacobian (B, 3 T, n) is weighted like the residual; the
-    deviations (B, S, 3, 3) come third.
+    chain does not move. The Jacobian has shape (B, T, 3, n); the deviations
+    (B, S, 3, 3) come third.
     """
     b = len(theta)
     frames, axes_t, offsets = chain.frames[group], chain.axes_t[group], chain.offsets[group]
@@ -296,14 +335,41 @@ def _chain_fk(chain: ChainSolver, theta: np.ndarray, group: np.ndarray, base_r: 
         lever = (target_pos - pos[i][:, None, :]) * chain.moves[s][None, :, None]
         for c, omega in enumerate(omegas):
             jac[:, :, :, chain.slices[s].start + c] = _cross(omega[:, None, :], lever)
-    jac *= chain.weights[None, :, None, None]
-    return target_pos, jac.reshape(b, -1, chain.n), devs
+    return target_pos, jac, devs
 
 
 # --------------------------------------------------------------------------- solver
-def _residual(chain: ChainSolver, target_pos: np.ndarray, goal: np.ndarray) -> np.ndarray:
-    """Weighted residual (B, 3 T) of target positions (B, T, 3)."""
-    return ((goal - target_pos) * chain.weights[None, :, None]).reshape(len(goal), -1)
+def _residual(chain: ChainSolver, target_pos: np.ndarray, goal: np.ndarray,
+              radius: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+    """Weighted residual (B, 3 T) of target positions (B, T, 3), and for sphere targets
+    the projector ``u u^T`` (B, T, 3, 3) onto their radial direction (None if none).
+
+    A sphere target (``radius > 0``, ``goal`` its centre) has the residual
+    ``(radius - |p - c|) u``, ``u = (p - c) / |p - c|``: the scalar distance error along
+    the one direction in which it counts.
+    """
+    diff = goal - target_pos
+    proj = None
+    if np.any(radius > 0):
+        sphere = np.any(radius > 0, axis=0)
+        away = -diff[:, sphere]
+        norm = np.linalg.norm(away, axis=-1, keepdims=True)
+        unit = away / np.maximum(norm, 1e-12)
+        diff = diff.copy()
+        diff[:, sphere] = (radius[:, sphere, None] - norm) * unit
+        proj = unit[..., :, None] * unit[..., None, :]
+    return (diff * chain.weights[None, :, None]).reshape(len(goal), -1), proj
+
+
+def _weighted_jacobian(chain: ChainSolver, jac: np.ndarray, proj: np.ndarray | None,
+                       radius: np.ndarray) -> np.ndarray:
+    """Jacobian (B, T, 3, n) projected for sphere targets and weighted, as (B, 3 T, n)."""
+    if proj is not None:
+        sphere = np.any(radius > 0, axis=0)
+        jac = jac.copy()
+        jac[:, sphere] = proj @ jac[:, sphere]
+    jac = jac * chain.weights[None, :, None, None]
+    return jac.reshape(len(jac), -1, chain.n)
 
 
 def solve_postures(chain: ChainSolver, theta0: np.ndarray, group: np.ndarray,
@@ -348,12 +414,13 @@ def solve_postures(chain: ChainSolver, theta0: np.ndarray, group: np.ndarray,
     iterations : int array of shape (B,)
     """
     lower, upper, standing = chain.lower[group], chain.upper[group], chain.standing[group]
+    radius, pulled = chain.radius[group], chain.pulled[group] * prior
     theta = np.clip(theta0, lower, upper)
     b = len(theta)
     scale = float(np.mean(np.sum((goal - base_p[:, None, :]) ** 2, axis=-1))) + 1e-12
     lam = np.full(b, damping * scale)
     pos, _, _ = _chain_fk(chain, theta, group, base_r, base_p, fixed, jacobian=False)
-    res = _residual(chain, pos, goal)
+    res, _ = _residual(chain, pos, goal, radius)
     cost = np.einsum("bi,bi->b", res, res)
     iterations = np.zeros(b, dtype=np.int64)
     m = res.shape[1]
@@ -365,17 +432,19 @@ def solve_postures(chain: ChainSolver, theta0: np.ndarray, group: np.ndarray,
         if active.size == 0:
             break
         th, g = theta[active], group[active]
-        _, jac, _ = _chain_fk(chain, th, g, base_r[active], base_p[active], fixed[active],
-                              jacobian=True)
-        r = res[active]
+        pos_a, jac, _ = _chain_fk(chain, th, g, base_r[active], base_p[active], fixed[active],
+                                  jacobian=True)
+        r, proj = _residual(chain, pos_a, goal[active], radius[active])
+        jac = _weighted_jacobian(chain, jac, proj, radius[active])
         grad = np.einsum("bij,bi->bj", jac, r)
-        toward = prior * (standing[active] - th)
-        # freeze the angles at a limit that the step would push further out
-        push = grad + toward
-        free = ~(((th <= lower[active] + 1e-12) & (push < 0))
-                 | ((th >= upper[active] - 1e-12) & (push > 0)))
+        toward = pulled[active] * (standing[active] - th)
+        # freeze the angles at a limit that the targets push further out; the prior
+        # never pulls an angle into its limit
+        at_low, at_high = th <= lower[active] + 1e-12, th >= upper[active] - 1e-12
+        free = ~((at_low & (grad < 0)) | (at_high & (grad > 0)))
         jac = jac * free[:, None, :]
-        toward = toward * free
+        toward = np.where((at_low & (toward < 0)) | (at_high & (toward > 0)) | ~free, 0.0,
+                          toward)
         jjt = np.einsum("bij,bkj->bik", jac, jac)
         # damped least squares for the targets, plus the prior's pull projected onto
         # the null space of the targets (Liegeois 1977): it never disturbs them
@@ -386,7 +455,7 @@ def solve_postures(chain: ChainSolver, theta0: np.ndarray, group: np.ndarray,
         trial = np.clip(th + step, lower[active], upper[active])
         pos_t, _, _ = _chain_fk(chain, trial, g, base_r[active], base_p[active], fixed[active],
                                 jacobian=False)
-        res_t = _residual(chain, pos_t, goal[active])
+        res_t, _ = _residual(chain, pos_t, goal[active], radius[active])
         cost_t = np.einsum("bi,bi->b", res_t, res_t)
         better = (cost_t <= cost[active]) | (cost_t <= accept)
         iterations[active] += 1
@@ -399,7 +468,8 @@ def solve_postures(chain: ChainSolver, theta0: np.ndarray, group: np.ndarray,
                 | (lam[active] > 1e6 * scale))
         active = active[~done]
     pos, _, _ = _chain_fk(chain, theta, group, base_r, base_p, fixed, jacobian=False)
-    error = np.linalg.norm(pos - goal, axis=-1)
+    res, _ = _residual(chain, pos, goal, radius)
+    error = np.linalg.norm(res.reshape(pos.shape), axis=-1) / chain.weights
     return theta, error, iterations
 
 
@@ -468,6 +538,107 @@ def _spec_paths(chain: ChainSolver) -> list[int]:
     return [int(np.flatnonzero(chain.path_spec == s)[0]) for s in range(len(chain.slices))]
 
 
+@dataclass(eq=False)
+class _State:
+    """Arrays that the segment sweeps and the repair pass fill in."""
+
+    model: BodyModel
+    solvers: list[ChainSolver]
+    below: tuple[int, ...]
+    targets: dict[str, np.ndarray]
+    local: np.ndarray
+    theta: list[np.ndarray]
+    errors: dict[str, np.ndarray]
+    iterations: np.ndarray
+    initial: dict[str, np.ndarray] | None
+    options: dict
+
+
+def _solve_frames(state: _State, frames: np.ndarray, *, cold: bool, max_iter: int,
+                  chains: tuple[int, ...] | None = None) -> None:
+    """Solve the given chains (indices into ``state.solvers``; default all) for a batch of
+    frames, warm-started from each frame's predecessor unless ``cold``."""
+    model = state.model
+    # fixed path joints (the clavicles, for the torso) start as in the frame before
+    block = state.local[frames] if cold else state.local[frames - 1]
+    block[:] = np.where(_controlled_mask(state)[None, :, None, None], block,
+                        state.local[frames])
+    size = len(frames)
+    for c, chain in enumerate(state.solvers):
+        if chains is not None and c not in chains:
+            continue
+        glob_r, glob_p = _pelvis_frame_fk(model, block, state.below)
+        groups = len(chain.names)
+        group = np.repeat(np.arange(groups), size)
+        base_r = np.concatenate([glob_r[:, chain.bases[g]] for g in range(groups)])
+        base_p = np.concatenate([glob_p[:, chain.bases[g]] for g in range(groups)])
+        goal = np.concatenate([np.stack([state.targets[_SPHERES.get(t, t)][frames]
+                                         for t in chain.targets[g]], 1)
+                               for g in range(groups)])
+        path_fixed = np.concatenate([block[:, chain.paths[g]] for g in range(groups)])
+        if cold and state.initial is not None:
+            theta0 = np.concatenate([np.repeat(state.initial[name][None], size, axis=0)
+                                     for name in chain.names])
+        elif cold:
+            theta0 = chain.standing[group]
+        else:
+            theta0 = np.concatenate([state.theta[c][frames - 1, g] for g in range(groups)])
+        th, err, its = solve_postures(chain, theta0, group, base_r, base_p, goal, path_fixed,
+                                      max_iter=max_iter, damping=1e-2 if cold else 1e-4,
+                                      **state.options)
+        dev = deviations_of(chain, th, group)
+        for g in range(groups):
+            rows = slice(g * size, (g + 1) * size)
+            state.theta[c][frames, g] = th[rows]
+            for t, name in enumerate(chain.targets[g]):
+                state.errors[name][frames] = err[rows, t]
+            state.iterations[frames] += its[rows]
+            for s, i in enumerate(_spec_paths(chain)):
+                block[:, chain.paths[g, i]] = (chain.frames[g, i] @ dev[rows, s]
+                                               @ chain.axes_t[g, i])
+    state.local[frames] = block
+
+
+def _controlled_mask(state: _State) -> np.ndarray:
+    """True for the joints some chain moves, shape (J,)."""
+    mask = np.zeros(state.model.skeleton.n_joints, dtype=bool)
+    for chain in state.solvers:
+        for g in range(len(chain.names)):
+            for s, i in enumerate(_spec_paths(chain)):
+                mask[chain.paths[g, i]] = True
+                del s
+    return mask
+
+
+def _repair(state: _State, threshold: float, *, max_iter: int) -> None:
+    """Re-solve, in time order, every frame a chain missed by more than ``threshold``,
+    warm-started from the frame before.
+
+    A segment's first frame starts from the standing guess, and for a posture far from
+    standing LM can settle in a wrong branch (an upper arm twisted the other way round,
+    pinned at its limits) that the rest of the segment inherits. The frame before the
+    segment is (nearly always) right and close, so starting from it finds the right
+    branch; a repaired frame then warm-starts the next one. A new solution is kept only
+    where it lowers the error.
+    """
+    for c, chain in enumerate(state.solvers):
+        names = [t for names in chain.targets for t in names]
+        worst = np.max([state.errors[t] for t in names], axis=0)
+        for f in np.flatnonzero(worst > threshold):
+            if f == 0:
+                continue
+            saved = (state.local[f].copy(), [th[f].copy() for th in state.theta],
+                     {t: state.errors[t][f] for t in names})
+            later = tuple(range(c, len(state.solvers)) if c == 0 else (c,))
+            _solve_frames(state, np.array([f]), cold=False, max_iter=max_iter, chains=later)
+            if max(state.errors[t][f] for t in names) >= worst[f]:
+                state.local[f] = saved[0]
+                for th, old in zip(state.theta, saved[1], strict=True):
+                    th[f] = old
+                for t, value in saved[2].items():
+                    state.errors[t][f] = value
+
+
 def solve_in_pelvis_frame(model: BodyModel, targets: dict[str, np.ndarray], *,
                           fixed: np.ndarray, segment: int, max_iter: int, first_iter: int,
                           tol: float, prior: float,
@@ -504,54 +675,25 @@ def solve_in_pelvis_frame(model: BodyModel, targets: dict[str, np.ndarray], *,
     """
     solvers = chain_solvers(model)
     n_frames = len(next(iter(targets.values())))
-    below = _descendants(model)
-    theta = [np.empty((n_frames, len(c.names), c.n)) for c in solvers]
-    errors = {t: np.empty(n_frames) for c in solvers for names in c.targets for t in names}
-    iterations = np.zeros(n_frames, dtype=np.int64)
-    local = np.broadcast_to(fixed, (n_frames,) + fixed.shape).copy()
+    state = _State(
+        model=model, solvers=solvers, below=_descendants(model), targets=targets,
+        local=np.broadcast_to(fixed, (n_frames,) + fixed.shape).copy(),
+        theta=[np.empty((n_frames, len(c.names), c.n)) for c in solvers],
+        errors={t: np.empty(n_frames) for c in solvers for names in c.targets for t in names},
+        iterations=np.zeros(n_frames, dtype=np.int64), initial=initial,
+        options=dict(tol=tol, prior=prior))
     starts = np.arange(0, n_frames, max(1, segment))
-    steps = [starts + i for i in range(max(1, segment))]
-    steps = [frames[frames < n_frames] for frames in steps]
-    for step, frames in enumerate(steps):
-        if frames.size == 0:
-            break
-        cold = step == 0
-        block = local[frames]
-        size = len(frames)
-        for c, chain in enumerate(solvers):
-            if c <= 1:  # the torso's base is fixed; the arms hang from the solved torso
-                glob_r, glob_p = _pelvis_frame_fk(model, block, below)
-            groups = len(chain.names)
-            group = np.repeat(np.arange(groups), size)
-            base_r = np.concatenate([glob_r[:, chain.bases[g]] for g in range(groups)])
-            base_p = np.concatenate([glob_p[:, chain.bases[g]] for g in range(groups)])
-            goal = np.concatenate([np.stack([targets[t][frames] for t in chain.targets[g]], 1)
-                                   for g in range(groups)])
-            path_fixed = np.concatenate([block[:, chain.paths[g]] for g in range(groups)])
-            if cold and initial is not None:
-                theta0 = np.concatenate([np.repeat(initial[name][None], size, axis=0)
-                                         for name in chain.names])
-            elif cold:
-                theta0 = chain.standing[group]
-            else:
-                theta0 = np.concatenate([theta[c][frames - 1, g] for g in range(groups)])
-            th, err, its = solve_postures(
-                chain, theta0, group, base_r, base_p, goal, path_fixed,
-                max_iter=first_iter if cold else max_iter, tol=tol, prior=prior,
-                damping=1e-2 if cold else 1e-4)
-            dev = deviations_of(chain, th, group)
-            for g in range(groups):
-                rows = slice(g * size, (g + 1) * size)
-                theta[c][frames, g] = th[rows]
-                for t, name in enumerate(chain.targets[g]):
-                    errors[name][frames] = err[rows, t]
-                iterations[frames] += its[rows]
-                for s, i in enumerate(_spec_paths(chain)):
-                    block[:, chain.paths[g, i]] = (chain.frames[g, i] @ dev[rows, s]
-                                                   @ chain.axes_t[g, i])
-        local[frames] = block
-    angles = {name: theta[c][:, g] for c, chain in enumerate(solvers)
+    for step in range(max(1, segment)):
+        frames = starts + step
+        frames = frames[frames < n_frames]
+        if frames.size:
+            _solve_frames(state, frames, cold=step == 0,
+                          max_iter=first_iter if step == 0 else max_iter)
+    _repair(state, 10.0 * tol, max_iter=first_iter)
+    errors = {t: e for t, e in state.errors.items() if t in TARGET_ROLES}
+    angles = {name: state.theta[c][:, g] for c, chain in enumerate(solvers)
               for g, name in enumerate(chain.names)}
+    local, iterations = state.local, state.iterations
     return PostureSolution(local=local, errors=errors, iterations=iterations, angles=angles)
 
 

@@ -203,8 +203,12 @@ def apply_style(angles: np.ndarray, t: np.ndarray, style: EmotionStyle, fps: flo
     a[:, _J("forearm_r"), Y] += style.elbow_flex
     breathing = np.sin(2 * np.pi * 0.25 * style.tempo * t + rng.uniform(0, 2 * np.pi))
     a[:, _J("chest"), X] += 0.8 * breathing
-    # Slow idiosyncratic drift of every joint: no two repetitions are the same.
-    a += 0.6 * smooth_noise(t.size, fps, 0.3, rng, a[0].size).reshape(a.shape)
+    # Slow idiosyncratic drift of every joint: no two repetitions are the same. Knees are
+    # hinges: they drift in flexion only.
+    drift = 0.6 * smooth_noise(t.size, fps, 0.3, rng, a[0].size).reshape(a.shape)
+    drift[:, [_J("shin_l"), _J("shin_r")], Y] = 0.0
+    drift[:, [_J("shin_l"), _J("shin_r")], Z] = 0.0
+    a += drift
     a = lowpass(a, style.smoothing, fps)
     if style.tremor > 0:
         shake = tremor_signal(t.size, fps, rng, len(_TREMBLING) * 3)

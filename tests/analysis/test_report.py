@@ -181,6 +181,8 @@ def test_methods_follow_the_requested_rule(export, correction, phrase):
     text = methods_paragraph(res)
     assert text.count(phrase) == 3
     assert "k = 3" in text and "I = [Q1 - 3(Q3 - Q1)" in text
+    daggers = anova_rows(res, dvs=("accuracy", "valence", "arousal"))["F(df1, df2)"]
+    assert daggers.str.endswith("†").sum() == (6 if correction == "always" else 0)
 
 
 def test_user_strings_are_escaped(tmp_path):

@@ -109,3 +109,21 @@ def staff_user(db) -> User:
     user.user_permissions.set(Permission.objects.filter(content_type__app_label="studies"))
     user.raw_password = STAFF_PASSWORD
     return user
+
+
+@pytest.fixture(scope="session")
+def demo_db_folder(tmp_path_factory) -> Path:
+    """The demo actor's database written once per test session (1 repetition per clip)."""
+    from synthesis.demo_actor import write_demo_database
+
+    folder = tmp_path_factory.mktemp("demo-db")
+    write_demo_database(folder, repetitions=1, seed=0)
+    return folder
+
+
+@pytest.fixture
+def demo_database(db, demo_db_folder):
+    """The demo database imported into the platform (files copied under MEDIA_ROOT)."""
+    from studies.services.motion_db import motion_database_import_folder
+
+    return motion_database_import_folder(name="demo actor", folder=demo_db_folder, labels="metadata.csv")

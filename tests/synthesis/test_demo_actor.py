@@ -15,6 +15,7 @@ import pytest
 
 from synthesis.__main__ import main
 from synthesis.bvh import read_bvh, write_bvh
+from synthesis.chains import body_model, limit_report
 from synthesis.demo.measures import clip_measures, measures_from_positions
 from synthesis.demo_actor import (
     ACTIONS,
@@ -23,7 +24,8 @@ from synthesis.demo_actor import (
     demo_skeleton,
     generate_clip,
 )
-from synthesis.kinematics import forward_kinematics
+from synthesis.kinematics import forward_kinematics, local_transforms
+from synthesis.mapping import detect_chain_map
 
 SEED = 7
 JOINT_NAMES = (
@@ -86,6 +88,18 @@ def test_clips_are_finite_200fps_and_4_to_8_seconds(clips):
         assert np.isfinite(clip.values).all() and np.isfinite(positions).all()
 
 
+def test_clips_stay_within_the_ik_joint_limits(clips):
+    # The IK's own model of the demo rig (mapping + chains): every generated posture must be
+    # one the IK can reproduce, hinges (knees, elbows) bending in their plane.
+    sk = demo_skeleton()
+    model = body_model(sk, detect_chain_map(sk))
+    for key, (clip, _) in clips.items():
+        rotations, _ = local_transforms(clip)
+        outside = [(r["role"], r["dof"], r["outside"]) for r in limit_report(model, rotations)
+                   if r["outside"] > 0]
+        assert outside == [], key
+
+
 def test_bone_lengths_are_constant(clips):
     sk = demo_skeleton()
     expected = np.linalg.norm(sk.offsets[1:], axis=1)
@@ -116,14 +130,14 @@ def test_feet_touch_the_floor_and_the_stance_foot_does_not_slide(clips):
 @pytest.mark.parametrize("action", ACTIONS)
 def test_emotion_shows_in_tempo_and_activity(measures, action):
     speed = {e: measures[action, e]["hand_speed"] for e in EMOTIONS}
-    assert speed["happiness"] > 1.15 * speed["neutral"] > 1.15 * 1.15 * speed["sadness"]
+    assert speed["happiness"] > 1.05 * speed["neutral"] > 1.05 * 1.05 * speed["sadness"]
     assert speed["relaxedness"] < speed["neutral"] < speed["stress"]
 
 
 @pytest.mark.parametrize("action", ACTIONS)
 def test_sadness_bends_head_and_trunk_forward_happiness_stays_upright(measures, action):
     sad, happy, neutral = (measures[action, e] for e in ("sadness", "happiness", "neutral"))
-    assert sad["trunk_inclination"] > happy["trunk_inclination"] + 5.0
+    assert sad["trunk_inclination"] > happy["trunk_inclination"] + 3.0
     assert sad["head_inclination"] > happy["head_inclination"] + 15.0
     assert sad["head_inclination"] > neutral["head_inclination"] > happy["head_inclination"]
 

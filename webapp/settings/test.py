@@ -6,7 +6,8 @@ import tempfile
 from .base import *  # noqa: F403
 
 PASSWORD_HASHERS = ["django.contrib.auth.hashers.MD5PasswordHasher"]
-MEDIA_ROOT = Path(tempfile.mkdtemp(prefix="kinopsis-media-"))  # noqa: F405
+# A Celery worker started by a test gets the same folder through the environment.
+MEDIA_ROOT = Path(os.environ.get("KINOPSIS_TEST_MEDIA_ROOT") or tempfile.mkdtemp(prefix="kinopsis-media-"))  # noqa: F405
 STORAGES = {  # no manifest needed in tests
     "default": {"BACKEND": "django.core.files.storage.FileSystemStorage"},
     "staticfiles": {"BACKEND": "django.contrib.staticfiles.storage.StaticFilesStorage"},
