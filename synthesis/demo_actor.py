@@ -47,12 +47,15 @@ from synthesis.demo.actions import ACTIONS, LOCOMOTION, clip_duration, generate_
 from synthesis.demo.emotions import EMOTIONS, STYLES, EmotionStyle
 from synthesis.demo.grounding import grounded_motion
 from synthesis.demo.skeleton import demo_skeleton
-from synthesis.skeleton import Motion
+from synthesis.skeleton import Motion, Skeleton
 
-__all__ = ["ACTIONS", "ACTOR", "EMOTIONS", "METADATA_COLUMNS", "demo_skeleton",
+__all__ = ["ACTIONS", "ACTOR", "ACTORS", "EMOTIONS", "METADATA_COLUMNS", "demo_skeleton",
            "generate_clip", "write_demo_database"]
 
 ACTOR = "demo"
+# Body scale of each demo actor (1.0 = the documented 175 cm skeleton). A second, smaller
+# actor with its own random stream lets the paper's study 1 mix actors in every set.
+ACTORS = {"demo": 1.0, "demo-b": 0.92}
 METADATA_COLUMNS = ("file", "actor", "emotion", "action", "repetition", "fps", "n_frames",
                     "duration_s")
 _MIN_DURATION, _MAX_DURATION = 4.0, 8.0  # seconds
@@ -89,9 +92,23 @@ def _varied(style: EmotionStyle, rng: np.random.Generator) -> EmotionStyle:
                            "amplitude": style.amplitude * rng.normal(1.0, 0.04)})
 
 
+def _scaled(motion: Motion, factor: float) -> Motion:
+    """The same motion on a skeleton ``factor`` times the size (rotations unchanged)."""
+    sk = motion.skeleton
+    skeleton = Skeleton(sk.names, sk.parents, sk.offsets * factor, sk.channels,
+                        tuple(None if e is None else e * factor for e in sk.end_sites))
+    values = motion.values.copy()
+    starts = sk.channel_offsets()
+    for j, channels in enumerate(sk.channels):
+        for c, name in enumerate(channels):
+            if name.endswith("position"):
+                values[:, starts[j] + c] *= factor
+    return Motion(skeleton, motion.frame_time, values)
+
+
 def generate_clip(action: str, emotion: str, *, repetition: int = 0,
                   rng: np.random.Generator | int | None = None,
-                  fps: float = 200.0) -> Motion:
+                  fps: float = 200.0, actor: str = ACTOR) -> Motion:
     """Generate one clip of the demo actor.
 
     Parameters
@@ -108,6 +125,8 @@ def generate_clip(action: str, emotion: str, *, repetition: int = 0,
         seeds a stream keyed by ``(action, emotion, repetition)``; None draws fresh entropy.
     fps : float, frames per second
         Sampling rate (200 by default, as the paper's recordings).
+    actor : str
+        One of :data:`ACTORS`: each has its own body scale and random stream.
 
     Returns
     -------
@@ -121,13 +140,18 @@ def generate_clip(action: str, emotion: str, *, repetition: int = 0,
     (200.0, True)
     """
     _check_clip(action, emotion, repetition, fps)
+    if actor not in ACTORS:
+        raise ValueError(f"`actor` must be one of {tuple(ACTORS)}, got {actor!r}")
+    if actor != ACTOR and isinstance(rng, int | np.integer):
+        rng = int(rng) + 1_000_003 * list(ACTORS).index(actor)
     gen = _clip_rng(rng, action, emotion, repetition)
     style = _varied(STYLES[emotion], gen)
     duration = clip_duration(action, style) * gen.normal(1.0, 0.02)
     n_frames = int(round(np.clip(duration, _MIN_DURATION, _MAX_DURATION) * fps))
     t = np.arange(n_frames) / fps
     angles = generate_angles(action, style, t, fps, gen)
-    return grounded_motion(angles, fps, locomotion=action in LOCOMOTION)
+    motion = grounded_motion(angles, fps, locomotion=action in LOCOMOTION)
+    return motion if ACTORS[actor] == 1.0 else _scaled(motion, ACTORS[actor])
 
 
 def _check_database(repetitions: int, seed: int) -> None:
@@ -139,7 +163,7 @@ def _check_database(repetitions: int, seed: int) -> None:
 
 
 def write_demo_database(outdir: str | pathlib.Path, *, repetitions: int = 3, seed: int = 0,
-                        fps: float = 200.0) -> pathlib.Path:
+                        fps: float = 200.0, actors: tuple[str, ...] = (ACTOR,)) -> pathlib.Path:
     """Write every clip of the demo database as BVH plus ``metadata.csv``.
 
     Files are ``OUTDIR/demo_<action>_<emotion>_<rep:02d>.bvh``; the CSV has one row per
@@ -155,6 +179,8 @@ def write_demo_database(outdir: str | pathlib.Path, *, repetitions: int = 3, see
     seed : int
         Seed of the whole database.
     fps : float, frames per second
+    actors : tuple of str
+        Which of :data:`ACTORS` perform (file names start with the actor).
 
     Returns
     -------
@@ -165,15 +191,20 @@ def write_demo_database(outdir: str | pathlib.Path, *, repetitions: int = 3, see
     _check_clip(ACTIONS[0], EMOTIONS[0], 0, fps)
     outdir = pathlib.Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
+    unknown = [a for a in actors if a not in ACTORS]
+    if not actors or unknown:
+        raise ValueError(f"`actors` must be a non-empty tuple of {tuple(ACTORS)}, got {actors!r}")
     rows = []
-    for action in ACTIONS:
-        for emotion in EMOTIONS:
-            for rep in range(repetitions):
-                clip = generate_clip(action, emotion, repetition=rep, rng=seed, fps=fps)
-                name = f"{ACTOR}_{action}_{emotion}_{rep:02d}.bvh"
-                write_bvh(clip, outdir / name)
-                rows.append((name, ACTOR, emotion, action, rep, f"{fps:g}", clip.n_frames,
-                             f"{clip.duration:.4f}"))
+    for actor in actors:
+        for action in ACTIONS:
+            for emotion in EMOTIONS:
+                for rep in range(repetitions):
+                    clip = generate_clip(action, emotion, repetition=rep, rng=seed, fps=fps,
+                                         actor=actor)
+                    name = f"{actor}_{action}_{emotion}_{rep:02d}.bvh"
+                    write_bvh(clip, outdir / name)
+                    rows.append((name, actor, emotion, action, rep, f"{fps:g}", clip.n_frames,
+                                 f"{clip.duration:.4f}"))
     metadata = outdir / "metadata.csv"
     with metadata.open("w", newline="", encoding="utf-8") as handle:
         writer = csv.writer(handle, lineterminator="\n")

@@ -559,13 +559,14 @@ def _solve_frames(state: _State, frames: np.ndarray, *, cold: bool, max_iter: in
     """Solve the given chains (indices into ``state.solvers``; default all) for a batch of
     frames, warm-started from each frame's predecessor unless ``cold``."""
     model = state.model
-    # fixed path joints (the clavicles, for the torso) start as in the frame before
-    block = state.local[frames] if cold else state.local[frames - 1]
-    block[:] = np.where(_controlled_mask(state)[None, :, None, None], block,
-                        state.local[frames])
+    chains = tuple(range(len(state.solvers))) if chains is None else chains
+    block = state.local[frames]
+    if not cold:  # the joints solved here (and so the torso's clavicles) start as before
+        moved = _controlled_mask(state, chains)
+        block[:, moved] = state.local[frames - 1][:, moved]
     size = len(frames)
     for c, chain in enumerate(state.solvers):
-        if chains is not None and c not in chains:
+        if c not in chains:
             continue
         glob_r, glob_p = _pelvis_frame_fk(model, block, state.below)
         groups = len(chain.names)
@@ -599,14 +600,13 @@ def _solve_frames(state: _State, frames: np.ndarray, *, cold: bool, max_iter: in
     state.local[frames] = block
 
 
-def _controlled_mask(state: _State) -> np.ndarray:
-    """True for the joints some chain moves, shape (J,)."""
+def _controlled_mask(state: _State, chains: tuple[int, ...]) -> np.ndarray:
+    """True for the joints the given chains move, shape (J,)."""
     mask = np.zeros(state.model.skeleton.n_joints, dtype=bool)
-    for chain in state.solvers:
+    for c in chains:
+        chain = state.solvers[c]
         for g in range(len(chain.names)):
-            for s, i in enumerate(_spec_paths(chain)):
-                mask[chain.paths[g, i]] = True
-                del s
+            mask[chain.paths[g, _spec_paths(chain)]] = True
     return mask
 
 
@@ -628,7 +628,7 @@ def _repair(state: _State, threshold: float, *, max_iter: int) -> None:
             if f == 0:
                 continue
             saved = (state.local[f].copy(), [th[f].copy() for th in state.theta],
-                     {t: state.errors[t][f] for t in names})
+                     {t: e[f] for t, e in state.errors.items()})
             later = tuple(range(c, len(state.solvers)) if c == 0 else (c,))
             _solve_frames(state, np.array([f]), cold=False, max_iter=max_iter, chains=later)
             if max(state.errors[t][f] for t in names) >= worst[f]:

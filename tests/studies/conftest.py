@@ -113,11 +113,11 @@ def staff_user(db) -> User:
 
 @pytest.fixture(scope="session")
 def demo_db_folder(tmp_path_factory) -> Path:
-    """The demo actor's database written once per test session (1 repetition per clip)."""
-    from synthesis.demo_actor import write_demo_database
+    """The demo actors' database written once per test session (2 actors, 1 repetition each)."""
+    from synthesis.demo_actor import ACTORS, write_demo_database
 
     folder = tmp_path_factory.mktemp("demo-db")
-    write_demo_database(folder, repetitions=1, seed=0)
+    write_demo_database(folder, repetitions=1, seed=0, actors=tuple(ACTORS))
     return folder
 
 

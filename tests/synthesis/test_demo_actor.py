@@ -257,3 +257,17 @@ def test_demo_db_command_rejects_bad_repetitions(tmp_path, capsys):
     assert main(["demo-db", str(tmp_path), "--repetitions", "0"]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("error:") and "`repetitions`" in err and "\n" not in err
+
+
+def test_second_actor_is_smaller_and_moves_differently():
+    from synthesis.demo_actor import ACTORS, generate_clip
+    from synthesis.kinematics import forward_kinematics
+
+    a = generate_clip("wave", "neutral", rng=3)
+    b = generate_clip("wave", "neutral", rng=3, actor="demo-b")
+    height_a = forward_kinematics(a)[0, :, 1].max()
+    height_b = forward_kinematics(b)[0, :, 1].max()
+    assert abs(height_b / height_a - ACTORS["demo-b"]) < 0.03
+    assert a.n_frames != b.n_frames or not np.allclose(a.values, b.values)
+    with pytest.raises(ValueError, match="actor"):
+        generate_clip("wave", "neutral", rng=3, actor="nobody")

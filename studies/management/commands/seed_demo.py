@@ -83,12 +83,12 @@ class Command(BaseCommand):
         return password
 
     def _database(self, repetitions: int) -> MotionDatabase:
-        from synthesis.demo_actor import write_demo_database
+        from synthesis.demo_actor import ACTORS, write_demo_database
 
         existing = MotionDatabase.objects.filter(name=DEMO_DB).first()
         if existing is not None and existing.records.exists():
             return existing
         folder = media_path("mocap/demo-actor-source")
         if not (folder / "metadata.csv").exists():
-            write_demo_database(folder, repetitions=repetitions, seed=0)
+            write_demo_database(folder, repetitions=repetitions, seed=0, actors=tuple(ACTORS))
         return motion_database_import_folder(name=DEMO_DB, folder=folder, labels="metadata.csv")

@@ -1,0 +1,439 @@
+"""Resampling pipeline: new full-body motions of one emotion with the Local Grid Bootstrap.
+
+Section 5 of Carreno-Medrano, Gibet & Marteau (2018), end to end:
+
+1. **Trajectories.** Each input motion (one emotion, any actions) gives its end-effector,
+   elbow and pelvis trajectories (:func:`synthesis.trajectories.extract_trajectories`),
+   each in the frame of its chain's root, plus the root pose, turned here into
+   heading-invariant *root motion features* (:func:`root_motion_features`: per-frame
+   horizontal displacement in the heading frame, yaw rate, height, tilt).
+2. **Closed trajectories** (section 5.3, :mod:`synthesis.transitions`): all the features of
+   every ordered pair of inputs are joined by ``L``-frame cross-fades, ``L = 250`` frames at
+   200 fps scaled to the frame rate (and shortened to fit the shortest input).
+3. **Four independent LGB processes** (section 5.2.1, :mod:`synthesis.lgb`),
+   :data:`PROCESSES`: the head (3D, order 3), the right and left elbow-hand pairs (6D,
+   order 1), and the lower body (both feet and the pelvis target, 9D, order 1) whose
+   pelvis and root motion are taken from the observed sample drawn at each step (the
+   observation whose successor was picked), not averaged, so the root follows a real
+   recorded step. The root pose is rebuilt by integrating those samples' displacements and
+   yaw rates (:func:`integrate_root_motion`).
+4. **Inverse kinematics** (:func:`synthesis.ik.solve_ik`) turns the new trajectories into a
+   full-body motion on the first input's skeleton.
+
+Each process gets its own random stream spawned from the one ``rng``, so the output is
+reproducible from one seed.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from synthesis.chains import body_model, standing_frame
+from synthesis.ik import IKResult, solve_ik
+from synthesis.kinematics import local_transforms
+from synthesis.lgb import LgbResult, NeighbourSearch, lgb_fit, lgb_generate
+from synthesis.mapping import ChainMap, detect_chain_map
+from synthesis.novelty import novelty_report
+from synthesis.skeleton import Motion
+from synthesis.trajectories import Trajectories, extract_trajectories
+from synthesis.transitions import (
+    ClosedTrajectories,
+    close_trajectories,
+    transition_frames,
+)
+
+__all__ = [
+    "FEATURES",
+    "NEIGHBOURS",
+    "PROCESSES",
+    "LgbProcess",
+    "ResampledMotion",
+    "ResampledTrajectories",
+    "close_emotion",
+    "emotion_trajectories",
+    "feature_columns",
+    "integrate_root_motion",
+    "resample_motions",
+    "resample_trajectories",
+    "root_motion_features",
+    "trajectory_features",
+]
+
+_UP = 1  # Y up: the frame of synthesis.trajectories
+NEIGHBOURS = (50, 100)  # section 5.2.1: the neighbourhood holds 50 to 100 observations
+
+# Feature blocks of one frame, in column order, and their widths. Targets are those of
+# synthesis.trajectories in the pelvis heading frame (file unit); the root motion is
+# heading invariant: "root" = (left, height, forward) with the horizontal components the
+# pelvis displacement since the previous frame in the heading frame (file unit per frame)
+# and the height absolute; "root_turn" the heading's yaw change (radians per frame);
+# "root_tilt" the pelvis orientation in the heading frame (unit quaternion x, y, z, w).
+FEATURES: dict[str, int] = {"head": 3, "elbow_r": 3, "hand_r": 3, "elbow_l": 3, "hand_l": 3,
+                            "foot_l": 3, "foot_r": 3, "root": 3, "root_turn": 1,
+                            "root_tilt": 4}
+
+
+def feature_columns(names: Sequence[str]) -> list[int]:
+    """Columns of the feature blocks ``names`` in a :func:`trajectory_features` array."""
+    starts = np.cumsum([0] + list(FEATURES.values()))
+    index = {name: int(s) for name, s in zip(FEATURES, starts, strict=False)}
+    unknown = [n for n in names if n not in FEATURES]
+    if unknown:
+        raise ValueError(f"unknown feature blocks {unknown}; known: {list(FEATURES)}")
+    return [c for n in names for c in range(index[n], index[n] + FEATURES[n])]
+
+
+@dataclass(frozen=True)
+class LgbProcess:
+    """One independent LGB process of section 5.2.1.
+
+    Attributes
+    ----------
+    name : str
+    blocks : tuple of str
+        The feature blocks (:data:`FEATURES`) forming its frames ``X_t``.
+    order : int
+        Markov order ``p``.
+    observed : tuple of str
+        Blocks copied from the drawn observed successor instead of averaged.
+    """
+
+    name: str
+    blocks: tuple[str, ...]
+    order: int
+    observed: tuple[str, ...] = ()
+
+    @property
+    def columns(self) -> list[int]:
+        return feature_columns(self.blocks)
+
+    @property
+    def observed_columns(self) -> list[int]:
+        """Positions of the observed blocks inside this process's frames."""
+        columns = self.columns
+        return [columns.index(c) for c in feature_columns(self.observed)]
+
+
+PROCESSES: tuple[LgbProcess, ...] = (
+    LgbProcess("head", ("head",), 3),
+    LgbProcess("arm_r", ("elbow_r", "hand_r"), 1),
+    LgbProcess("arm_l", ("elbow_l", "hand_l"), 1),
+    LgbProcess("lower_body", ("foot_l", "foot_r", "root"), 1, observed=("root",)),
+)
+
+
+def _yaw(headings: np.ndarray) -> np.ndarray:
+    """Heading angle about the up axis of rotations about it, shape (F,), radians."""
+    return np.arctan2(headings[:, 0, 2], headings[:, 2, 2])
+
+
+def _about_up(angles: np.ndarray) -> np.ndarray:
+    c, s = np.cos(angles), np.sin(angles)
+    out = np.zeros((len(angles), 3, 3))
+    out[:, 0, 0], out[:, 0, 2], out[:, 1, 1], out[:, 2, 0], out[:, 2, 2] = c, s, 1.0, -s, c
+    return out
+
+
+def root_motion_features(trajectories: Trajectories) -> np.ndarray:
+    """Heading-invariant root motion: the ``root``, ``root_turn`` and ``root_tilt`` blocks.
+
+    Parameters
+    ----------
+    trajectories : Trajectories
+        Heading invariant (``extract_trajectories(..., heading_invariant=True)``): its
+        ``frame_rotations`` are the pelvis heading frames.
+
+    Returns
+    -------
+    float array of shape (F, 8)
+        Per frame: the pelvis displacement since the previous frame in the heading frame,
+        its vertical component replaced by the height (file unit; frame 0 repeats frame
+        1's displacement), the yaw change since the previous frame (radians, frame 0
+        repeats frame 1's), and the pelvis orientation in the heading frame as a unit
+        quaternion (x, y, z, w) on the hemisphere of the recording's mean.
+    """
+    if not trajectories.heading_invariant:
+        raise ValueError("`trajectories` must be heading invariant (heading_invariant=True)")
+    headings = np.asarray(trajectories.frame_rotations, dtype=np.float64)
+    positions = np.asarray(trajectories.root_positions, dtype=np.float64)
+    n = len(positions)
+    step = np.diff(positions, axis=0, prepend=positions[:1])
+    step[0] = step[1] if n > 1 else 0.0
+    local = np.einsum("fba,fb->fa", headings, step)  # headings^T @ step
+    local[:, _UP] = positions[:, _UP]
+    turn = np.diff(np.unwrap(_yaw(headings)), prepend=0.0)
+    turn[0] = turn[1] if n > 1 else 0.0
+    tilt = Rotation.from_matrix(np.swapaxes(headings, 1, 2)
+                                @ np.asarray(trajectories.root_rotations)).as_quat()
+    mean = tilt.mean(axis=0)
+    tilt[tilt @ mean < 0] *= -1.0  # one hemisphere, so cross-fades blend like rotations
+    return np.column_stack([local, turn, tilt])
+
+
+def integrate_root_motion(features: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Rebuild a root path from per-frame root motion (inverse of the features).
+
+    Parameters
+    ----------
+    features : float array of shape (N, 8)
+        The ``root``, ``root_turn`` and ``root_tilt`` blocks of each generated frame.
+
+    Returns
+    -------
+    positions : float array of shape (N, 3), file unit
+        World pelvis positions, starting above the origin.
+    rotations : float array of shape (N, 3, 3)
+        World pelvis orientations (world <- pelvis).
+    headings : float array of shape (N, 3, 3)
+        Heading frames (world <- heading), starting at the identity.
+    """
+    features = np.asarray(features, dtype=np.float64)
+    yaw = np.concatenate([[0.0], np.cumsum(features[1:, 3])])
+    headings = _about_up(yaw)
+    step = features[:, :3].copy()
+    step[:, _UP] = 0.0
+    world_step = np.einsum("fab,fb->fa", headings, step)
+    world_step[0] = 0.0
+    positions = np.cumsum(world_step, axis=0)
+    positions[:, _UP] = features[:, _UP]
+    tilt = Rotation.from_quat(features[:, 4:8]).as_matrix()  # normalises the quaternions
+    return positions, headings @ tilt, headings
+
+
+def trajectory_features(trajectories: Trajectories) -> np.ndarray:
+    """All feature blocks of :data:`FEATURES` side by side, shape (F, 23)."""
+    targets = [name for name in FEATURES if not name.startswith("root")]
+    return np.concatenate([trajectories.stack(targets), root_motion_features(trajectories)],
+                          axis=1)
+
+
+def emotion_trajectories(motions: Sequence[Motion], *,
+                         chain_maps: Sequence[ChainMap] | None = None) -> list[Trajectories]:
+    """Heading-invariant trajectories of the motions of one emotion (same frame rate).
+
+    Raises
+    ------
+    ValueError
+        No motion, frame rates that differ, or a skeleton that cannot be mapped.
+    """
+    if len(motions) == 0:
+        raise ValueError("`motions` must hold at least one motion")
+    rates = sorted({round(1.0 / m.frame_time, 6) for m in motions})
+    if len(rates) > 1:
+        raise ValueError(f"the motions mix frame rates {rates} fps: resample them to one first")
+    if chain_maps is None:
+        chain_maps = [detect_chain_map(m.skeleton) for m in motions]
+    return [extract_trajectories(m, c, heading_invariant=True)
+            for m, c in zip(motions, chain_maps, strict=True)]
+
+
+def close_emotion(trajectories: Sequence[Trajectories], *,
+                  transition_length: int | None = None) -> ClosedTrajectories:
+    """Closed trajectories (section 5.3) of the :func:`trajectory_features` of an emotion.
+
+    ``transition_length`` defaults to :func:`synthesis.transitions.transition_frames` of
+    the frame rate, shortened to fit the shortest input (``n >= 2 L + 1``).
+    """
+    if len(trajectories) == 0:
+        raise ValueError("`trajectories` must hold at least one Trajectories")
+    shortest = min(t.n_frames for t in trajectories)
+    if transition_length is None:
+        transition_length = min(transition_frames(trajectories[0].fps), (shortest - 1) // 2)
+    if shortest < 5:
+        raise ValueError(f"the shortest input has {shortest} frames: too short to join to "
+                         "another (at least 5 frames are needed)")
+    return close_trajectories([trajectory_features(t) for t in trajectories],
+                              transition_frames=transition_length)
+
+
+@dataclass(frozen=True, eq=False)
+class ResampledTrajectories:
+    """New trajectories of one emotion and how they were made.
+
+    Attributes
+    ----------
+    trajectories : Trajectories
+        ``N`` new frames, heading invariant, at the inputs' frame rate.
+    closed : ClosedTrajectories
+        The observations (all :data:`FEATURES` columns).
+    results : dict of str -> LgbResult
+        Per process of :data:`PROCESSES`.
+    neighbours : (int, int)
+        ``(k_min, k_max)`` used.
+    """
+
+    trajectories: Trajectories
+    closed: ClosedTrajectories
+    results: dict[str, LgbResult]
+    neighbours: tuple[int, int]
+
+    def report(self, inputs: Sequence[Trajectories]) -> dict:
+        """Fidelity and novelty of each process (:func:`synthesis.novelty.novelty_report`)
+        against the input trajectories, the closed trajectories counting as observed."""
+        out = {}
+        frame_time = self.trajectories.frame_time
+        for process in PROCESSES:
+            columns = process.columns
+            walks = [self.closed.frames[path][:, columns] for path in self.closed.paths]
+            originals = [trajectory_features(t)[:, columns] for t in inputs]
+            report = novelty_report(originals, self.results[process.name].frames,
+                                    frame_time=frame_time, observed_sequences=walks)
+            out[process.name] = {"blocks": list(process.blocks), "order": process.order,
+                                 **report.as_dict()}
+        return out
+
+
+def _check_resample(trajectories: Sequence[Trajectories], n_frames: int,
+                    neighbours: tuple[int, int] | None) -> tuple[int, int]:
+    if isinstance(n_frames, bool) or not isinstance(n_frames, int | np.integer) or n_frames < 1:
+        raise ValueError(f"`n_frames` must be a positive integer, got {n_frames!r}")
+    if len(trajectories) == 0:
+        raise ValueError("`trajectories` must hold at least one Trajectories")
+    rates = sorted({round(t.fps, 6) for t in trajectories})
+    if len(rates) > 1:
+        raise ValueError(f"the inputs mix frame rates {rates} fps: resample them to one first")
+    if not all(t.heading_invariant for t in trajectories):
+        raise ValueError("`trajectories` must be heading invariant (heading_invariant=True)")
+    if neighbours is None:
+        return NEIGHBOURS
+    k_min, k_max = (int(k) for k in neighbours)
+    if not 1 <= k_min <= k_max:
+        raise ValueError(f"`neighbours` must be (k_min, k_max) with 1 <= k_min <= k_max, "
+                         f"got {neighbours!r}")
+    return k_min, k_max
+
+
+def resample_trajectories(
+    trajectories: Sequence[Trajectories],
+    n_frames: int,
+    *,
+    rng: np.random.Generator | int | None = None,
+    transition_length: int | None = None,
+    neighbours: tuple[int, int] | None = None,
+    neighbour_search: NeighbourSearch = "kdtree",
+) -> ResampledTrajectories:
+    """New trajectories of one emotion: closed trajectories, then the four LGB processes.
+
+    Parameters
+    ----------
+    trajectories : sequence of Trajectories
+        Heading-invariant trajectories of one emotion (:func:`emotion_trajectories`),
+        one frame rate.
+    n_frames : int
+        ``N``, frames to generate (any positive number, independent of the inputs).
+    rng : numpy.random.Generator, int or None
+        Spawns one independent stream per process.
+    transition_length : int, optional
+        ``L`` in frames (default: 250 at 200 fps scaled, shortened to fit, section 5.3).
+    neighbours : (int, int), optional
+        Neighbourhood size bounds ``(k_min, k_max)``; default the paper's ``(50, 100)``.
+        The paper's data was at 200 fps, where 100 observations span about half a second
+        of one pass; on small 30 fps sets fewer (e.g. ``(8, 15)``, the same time span)
+        keep the spread of the positions better but copy more (see the report).
+    neighbour_search : {"kdtree", "brute"}
+
+    Returns
+    -------
+    ResampledTrajectories
+    """
+    k_min, k_max = _check_resample(trajectories, n_frames, neighbours)
+    closed = close_emotion(trajectories, transition_length=transition_length)
+    if not isinstance(rng, np.random.Generator):
+        if rng is not None and (isinstance(rng, bool) or not isinstance(rng, int | np.integer)):
+            raise ValueError(f"`rng` must be a numpy Generator, an integer seed or None, "
+                             f"got {rng!r}")
+        rng = np.random.default_rng(rng)
+    results: dict[str, LgbResult] = {}
+    targets: dict[str, np.ndarray] = {}
+    for process, stream in zip(PROCESSES, rng.spawn(len(PROCESSES)), strict=True):
+        model = lgb_fit(closed.frames[:, process.columns], closed.paths, order=process.order,
+                        k_min=k_min, k_max=k_max)
+        result = lgb_generate(model, int(n_frames), rng=stream,
+                              observed_columns=process.observed_columns,
+                              neighbour_search=neighbour_search)
+        results[process.name] = result
+        start = 0
+        for block in process.blocks:
+            width = FEATURES[block]
+            if not block.startswith("root"):
+                targets[block] = result.frames[:, start:start + width]
+            start += width
+    # The root follows the observed samples the lower-body process drew (section 5.2.1).
+    drawn = closed.frames[results["lower_body"].source]
+    positions, rotations, headings = integrate_root_motion(
+        drawn[:, feature_columns(("root", "root_turn", "root_tilt"))])
+    targets["pelvis"] = (positions - positions[0]) @ headings[0]
+    first = trajectories[0]
+    new = Trajectories(targets=targets, root_positions=positions, root_rotations=rotations,
+                       frame_rotations=headings, frame_time=first.frame_time, unit=first.unit,
+                       convention=first.convention, heading_invariant=True)
+    return ResampledTrajectories(trajectories=new, closed=closed, results=results,
+                                 neighbours=(k_min, k_max))
+
+
+@dataclass(frozen=True, eq=False)
+class ResampledMotion:
+    """A new full-body motion of one emotion.
+
+    Attributes
+    ----------
+    motion : Motion
+        On the first input's skeleton, at the inputs' frame rate.
+    resampled : ResampledTrajectories
+    ik : IKResult
+    inputs : list of Trajectories
+        The inputs' trajectories (for :meth:`ResampledTrajectories.report`).
+    """
+
+    motion: Motion
+    resampled: ResampledTrajectories
+    ik: IKResult
+    inputs: list[Trajectories] = field(repr=False)
+
+
+def resample_motions(
+    motions: Sequence[Motion],
+    n_frames: int,
+    *,
+    rng: np.random.Generator | int | None = None,
+    transition_length: int | None = None,
+    neighbours: tuple[int, int] | None = None,
+    **ik_options,
+) -> ResampledMotion:
+    """Motions of one emotion in, a new motion of ``n_frames`` frames out (section 5-6).
+
+    Parameters
+    ----------
+    motions : sequence of Motion
+        One emotion, any actions, one frame rate, skeletons the mapping recognises.
+    n_frames : int
+    rng, transition_length, neighbours
+        See :func:`resample_trajectories`.
+    **ik_options
+        Passed to :func:`synthesis.ik.solve_ik`.
+
+    Returns
+    -------
+    ResampledMotion
+    """
+    if isinstance(n_frames, bool) or not isinstance(n_frames, int | np.integer) or n_frames < 1:
+        raise ValueError(f"`n_frames` must be a positive integer, got {n_frames!r}")
+    chain_maps = [detect_chain_map(m.skeleton) for m in motions]
+    inputs = emotion_trajectories(motions, chain_maps=chain_maps)
+    resampled = resample_trajectories(inputs, n_frames, rng=rng,
+                                      transition_length=transition_length,
+                                      neighbours=neighbours)
+    skeleton, chain_map = motions[0].skeleton, chain_maps[0]
+    try:
+        body_model(skeleton, chain_map)
+        reference = None
+    except ValueError:  # a rest pose that is not standing (Bandai): use a recorded frame
+        rotations = local_transforms(motions[0])[0]
+        reference = rotations[standing_frame(skeleton, chain_map, rotations)]
+    ik = solve_ik(resampled.trajectories, skeleton, chain_map, reference=reference,
+                  **ik_options)
+    return ResampledMotion(motion=ik.motion, resampled=resampled, ik=ik, inputs=inputs)
