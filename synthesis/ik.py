@@ -72,6 +72,7 @@ TARGET_ROLES = {"head": "head", "hand_l": "hand_l", "hand_r": "hand_r", "elbow_l
 # elbow out of the clavicle's short reach. Such a *sphere* target is met anywhere on the
 # sphere of that radius around the given centre target.
 _SPHERES = {"shoulder_l": "elbow_l", "shoulder_r": "elbow_r"}
+_SPHERE_SLACK = 0.02  # of the radius: misses the clavicle can absorb are not pulled at
 _JOINT_ROLES = {**TARGET_ROLES, "shoulder_l": "shoulder_l", "shoulder_r": "shoulder_r"}
 # Starting angles of the first frame (degrees, left side): standing with the arms down,
 # knees and elbows slightly bent so the first steps bend them the right way.
@@ -355,9 +356,14 @@ def _residual(chain: ChainSolver, target_pos: np.ndarray, goal: np.ndarray,
         away = -diff[:, sphere]
         norm = np.linalg.norm(away, axis=-1, keepdims=True)
         unit = away / np.maximum(norm, 1e-12)
+        short = radius[:, sphere, None] - norm
+        # a dead zone: the clavicle (solved after the torso) absorbs small misses
+        slack = _SPHERE_SLACK * radius[:, sphere, None]
+        outside = np.abs(short) > slack
+        short = np.where(outside, short - np.sign(short) * slack, 0.0)
         diff = diff.copy()
-        diff[:, sphere] = (radius[:, sphere, None] - norm) * unit
-        proj = unit[..., :, None] * unit[..., None, :]
+        diff[:, sphere] = short * unit
+        proj = unit[..., :, None] * unit[..., None, :] * outside[..., None]
     return (diff * chain.weights[None, :, None]).reshape(len(goal), -1), proj
 
 
@@ -641,7 +647,7 @@ def _repair(state: _State, threshold: float, *, max_iter: int) -> None:
 
 def solve_in_pelvis_frame(model: BodyModel, targets: dict[str, np.ndarray], *,
                           fixed: np.ndarray, segment: int, max_iter: int, first_iter: int,
-                          tol: float, prior: float,
+                          tol: float, prior: float, repair: float,
                           initial: dict[str, np.ndarray] | None = None) -> PostureSolution:
     """Solve every chain over all frames, each posture warm-started from the previous one.
 
@@ -660,6 +666,9 @@ def solve_in_pelvis_frame(model: BodyModel, targets: dict[str, np.ndarray], *,
         Target distance and step size at which a posture is done.
     prior : float
         Gain of the standing-posture prior (:func:`solve_postures`).
+    repair : float, file unit
+        Frames a chain misses by more than this are solved again, in time order,
+        warm-started from the frame before (:func:`_repair`).
     initial : dict of str to array of shape (n,), optional
         Angles of each chain that start every segment (default: the standing guess).
 
@@ -689,7 +698,7 @@ def solve_in_pelvis_frame(model: BodyModel, targets: dict[str, np.ndarray], *,
         if frames.size:
             _solve_frames(state, frames, cold=step == 0,
                           max_iter=first_iter if step == 0 else max_iter)
-    _repair(state, 10.0 * tol, max_iter=first_iter)
+    _repair(state, repair, max_iter=first_iter)
     errors = {t: e for t, e in state.errors.items() if t in TARGET_ROLES}
     angles = {name: state.theta[c][:, g] for c, chain in enumerate(solvers)
               for g, name in enumerate(chain.names)}
@@ -839,7 +848,7 @@ def solve_ik(trajectories: Trajectories, skeleton: Skeleton, chain_map: ChainMap
     solution = solve_in_pelvis_frame(
         model, targets, fixed=fixed, segment=segment, max_iter=max_iter,
         first_iter=first_iter, tol=1e-4 * _leg_length(model) if tol is None else tol,
-        prior=prior, initial=None if initial is None else _chain_angles(model, initial))
+        prior=prior, repair=2e-3 * _leg_length(model), initial=None if initial is None else _chain_angles(model, initial))
     local = solution.local
     root, translations = _place_pelvis(model, local, trajectories.root_positions, root_r)
     motion = motion_from_local_rotations(skeleton, local, root, trajectories.frame_time,

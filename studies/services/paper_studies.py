@@ -31,10 +31,10 @@ def _infos(database: MotionDatabase) -> tuple[list[RecordInfo], dict[int, Motion
     return infos, records
 
 
-def _framing(motions, style: str) -> dict:
+def _framing(motions, style: str, size: tuple[int, int] = SIZE) -> dict:
     from synthesis import stimulus
 
-    return stimulus.framing_for(motions, style=style, size=SIZE)
+    return stimulus.framing_for(motions, style=style, size=size)
 
 
 def _clip(
@@ -73,6 +73,7 @@ def study1_build(
     name: str = "Study 1: representation",
     n_sets: int = 5,
     seed: int = 1,
+    size: tuple[int, int] = SIZE,
     **study_fields,
 ) -> Study:
     """Create study 1 (5 sets x 2 representations = 10 groups) and queue its clips."""
@@ -87,7 +88,7 @@ def study1_build(
     _check_labels(study, {r.emotion for r in infos})
     used = sorted({r.id for s in sets for r in s})
     motions = {pk: stimulus.load(media_path(records[pk].file)) for pk in used}
-    framings = {style: _framing(list(motions.values()), style) for style in STYLE_GROUP}
+    framings = {style: _framing(list(motions.values()), style, size) for style in STYLE_GROUP}
     order = 0
     for k, chosen in enumerate(sets, start=1):
         for style, label in STYLE_GROUP.items():
@@ -109,7 +110,7 @@ def study1_build(
                     params={
                         "source": "mocap",
                         "style": style,
-                        "size": list(SIZE),
+                        "size": list(size),
                         "framing": framings[style],
                     },
                 )
@@ -127,6 +128,7 @@ def study2_build(
     seed: int = 2,
     n_frames: int = 30_000,
     selection: str = "automatic",
+    size: tuple[int, int] = SIZE,
     **study_fields,
 ) -> Study:
     """Create study 2 (MoCap / IK / re-sampled, 3 groups of 10) and start its re-sampling.
@@ -179,7 +181,7 @@ def study2_build(
                 record=None,
                 source=Clip.Source.RESAMPLED,
                 representation="stick",
-                metadata={"run": run.pk, "slot": slot, "selection": selection},
+                metadata={"run": run.pk, "slot": slot, "selection": selection, "size": list(size)},
             )
         if run.status != ResampleRun.Status.DONE:
             transaction.on_commit(lambda pk=run.pk: resample.delay(pk))
@@ -227,7 +229,8 @@ def study2_finalize(*, study: Study) -> Study:
             rec = MotionRecord.objects.get(pk=clip.metadata["record"])
             sources[clip.pk] = ("record", rec)
             motions.append(stimulus.load(media_path(rec.file)))
-    framing = _framing(motions, "stick")
+    size = tuple(next((c.metadata["size"] for c in clips if "size" in c.metadata), SIZE))
+    framing = _framing(motions, "stick", size)
     for clip in clips:
         if hasattr(clip, "job"):
             continue
@@ -235,7 +238,7 @@ def study2_finalize(*, study: Study) -> Study:
         params = {
             "source": clip.source if kind == "record" else "resampled",
             "style": "stick",
-            "size": list(SIZE),
+            "size": list(size),
             "framing": framing,
         }
         StimulusJob.objects.create(
@@ -250,7 +253,12 @@ def study2_finalize(*, study: Study) -> Study:
 
 @transaction.atomic
 def demo_study_build(
-    *, database: MotionDatabase, slug: str = "demo", action: str | None = None, **study_fields
+    *,
+    database: MotionDatabase,
+    slug: str = "demo",
+    action: str | None = None,
+    size: tuple[int, int] = SIZE,
+    **study_fields,
 ) -> Study:
     """A small two-group study (full body vs end-effector trajectories), one clip per emotion."""
     from synthesis import stimulus
@@ -275,7 +283,7 @@ def demo_study_build(
         raise ServiceError(f"the database has fewer than two emotions of {actor} {action}")
     motions = [stimulus.load(media_path(r.file)) for r in chosen]
     for order, (style, label) in enumerate(STYLE_GROUP.items()):
-        framing = _framing(motions, style)
+        framing = _framing(motions, style, size)
         group = Group.objects.create(study=study, name=label, order=order)
         for rec in chosen:
             clip = _clip(
@@ -289,7 +297,7 @@ def demo_study_build(
             StimulusJob.objects.create(
                 clip=clip,
                 record=rec,
-                params={"source": "mocap", "style": style, "size": list(SIZE), "framing": framing},
+                params={"source": "mocap", "style": style, "size": list(size), "framing": framing},
             )
     jobs_enqueue(study=study)
     return study
