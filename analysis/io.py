@@ -75,8 +75,9 @@ def load_responses(path_or_df: str | PathLike | pd.DataFrame) -> pd.DataFrame:
     ------
     ValueError
         If a column is missing, a rating is non-numeric or outside 1..7, a boolean column
-        holds something else, a participant appears in two groups or answers the same clip
-        presentation twice, or the study has fewer than two groups.
+        holds something else, ``correct`` contradicts the two emotion columns, a participant
+        appears in two groups or answers the same clip presentation twice, or the study has
+        fewer than two groups.
 
     Examples
     --------
@@ -176,6 +177,13 @@ def _to_time(values: pd.Series, column: str) -> pd.Series:
 
 
 def _check_design(frame: pd.DataFrame) -> None:
+    # Accuracy is computed from ``correct``: it must say what the two emotion columns say.
+    inconsistent = frame["correct"] != (frame["chosen_emotion"] == frame["intended_emotion"])
+    if inconsistent.any():
+        row = int(np.flatnonzero(inconsistent.to_numpy())[0])
+        raise ValueError(
+            f"responses: column correct disagrees with chosen_emotion == intended_emotion in row {row + 1}"
+        )
     groups_per_participant = frame.groupby("participant")["group"].nunique()
     mixed = groups_per_participant[groups_per_participant > 1]
     if len(mixed):

@@ -5,6 +5,17 @@ of their own group (Tukey 1977, k = 1.5 by default) is flagged as excluded. Noth
 deleted: the functions return flags, and the analysis leaves the flagged participants out.
 Quartiles are :func:`numpy.quantile` with its default ``method="linear"``, which is R's
 ``quantile(type = 7)``.
+
+A caution, measured on simulated studies (``tests/analysis/test_simulate.py``): fences
+computed *within each group* (the paper's rule, the default) make the later between-group
+test liberal, because each group is trimmed by its own data-dependent rule and the test then
+underestimates the spread of the trimmed group means (Bakker & Wicherts 2014, Psychological
+Methods 19(3), 409-427). With no true group difference (16 responses per participant, 10 %
+random clickers, agreement ``loo-kappa``) the group effect came out significant at 0.05 in
+8.8 % of 1000 simulated studies with 8 participants per group and in 13 % of 400 with 20 per
+group, against 4.6 % and 3.5 % without any exclusion; the interaction, a within-subject
+contrast, stayed near 5 %. One fence over all participants (``group_col=None``) kept the
+group effect at 4.5 % in both settings.
 """
 
 from __future__ import annotations
@@ -81,7 +92,7 @@ def tukey_filter(
     scores_df: pd.DataFrame,
     *,
     score_col: str = "score",
-    group_col: str = "group",
+    group_col: str | None = "group",
     k: float = 1.5,
     side: str = "both",
 ) -> pd.DataFrame:
@@ -91,8 +102,11 @@ def tukey_filter(
     ----------
     scores_df : pandas.DataFrame
         One row per participant, e.g. from :func:`analysis.agreement.participant_agreement`.
-    score_col, group_col : str
-        Columns of the score and of the group the fences are computed in.
+    score_col : str
+        Column of the score.
+    group_col : str or None
+        Column of the group the fences are computed in; None: one fence over everyone
+        (see the module docstring for why one may prefer it).
     k : float
         Multiplier of the interquartile range.
     side : {"both", "lower", "upper"}
@@ -109,12 +123,18 @@ def tukey_filter(
     if side not in _SIDES:
         raise ValueError(f"side must be one of {', '.join(_SIDES)}, got {side!r}")
     out = scores_df.copy()
-    fences = {
-        group: tukey_fences(values, k=k)
-        for group, values in out.groupby(group_col, sort=False, observed=True)[score_col]
-    }
-    out["fence_low"] = out[group_col].map({g: f.low for g, f in fences.items()}).astype(float)
-    out["fence_high"] = out[group_col].map({g: f.high for g, f in fences.items()}).astype(float)
+    if group_col is None:
+        fence = tukey_fences(out[score_col], k=k)
+        out["fence_low"], out["fence_high"] = fence.low, fence.high
+    else:
+        fences = {
+            group: tukey_fences(values, k=k)
+            for group, values in out.groupby(group_col, sort=False, observed=True)[score_col]
+        }
+        out["fence_low"] = out[group_col].map({g: f.low for g, f in fences.items()})
+        out["fence_high"] = out[group_col].map({g: f.high for g, f in fences.items()})
+    out["fence_low"] = out["fence_low"].astype(float)
+    out["fence_high"] = out["fence_high"].astype(float)
     score = out[score_col].astype(float)
     below = score < out["fence_low"]
     above = score > out["fence_high"]
@@ -170,11 +190,11 @@ def exclusion_log(
     return log.sort_values(["group", "score"], kind="stable").reset_index(drop=True)
 
 
-def _check_frame(frame: pd.DataFrame, score_col: str, group_col: str) -> None:
+def _check_frame(frame: pd.DataFrame, score_col: str, group_col: str | None) -> None:
     if not isinstance(frame, pd.DataFrame):
         raise TypeError(f"scores_df must be a pandas DataFrame, not {type(frame).__name__}")
     for parameter, column in (("score_col", score_col), ("group_col", group_col)):
-        if column not in frame.columns:
+        if column is not None and column not in frame.columns:
             raise ValueError(f"{parameter}: no column {column!r} in scores_df")
     if not pd.api.types.is_numeric_dtype(frame[score_col]):
         raise ValueError(f"score_col: column {score_col!r} must be numeric")

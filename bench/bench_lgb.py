@@ -10,6 +10,9 @@ Data: one emotion of the shared Bandai set (``happy``, 4 files at 30 fps) when
 200 fps (4 sequences of 8 s, closed with 250-frame transitions), whose larger database is
 where the kd-tree earns its keep.
 
+Frames per second are CPU time of this process (pinned to one core, one BLAS thread), so
+other jobs on a shared machine inflate them less than wall time would.
+
 Run: ``.venv/bin/python bench/bench_lgb.py [--frames 30000]``. Exits 0.
 """
 
@@ -60,18 +63,13 @@ def synthetic_emotion(*, fps: float = 200.0, seconds: float = 8.0, n_sequences: 
 def bandai_emotion(style: str = "happy") -> list[tuple[np.ndarray, list[np.ndarray], int, tuple]]:
     """One emotion of the Bandai set, through the resampling pipeline's own features."""
     from synthesis.bvh import read_bvh
-    from synthesis.resample import PROCESSES as PIPELINE_PROCESSES
-    from synthesis.resample import closed_features
+    from synthesis.resample import PROCESSES as PIPELINE
+    from synthesis.resample import close_emotion, emotion_trajectories
 
     motions = [read_bvh(path) for path in sorted(BANDAI.glob(f"*_{style}_*.bvh"))]
-    closed, layout = closed_features(motions)
-    out = []
-    for process in PIPELINE_PROCESSES:
-        columns = layout.columns(process.targets)
-        observed = tuple(layout.columns(process.targets).index(c)
-                         for c in layout.columns(process.observed))
-        out.append((closed.frames[:, columns], list(closed.paths), process.order, observed))
-    return out
+    closed = close_emotion(emotion_trajectories(motions))
+    return [(closed.frames[:, p.columns], list(closed.paths), p.order,
+             tuple(p.observed_columns)) for p in PIPELINE]
 
 
 def run(name: str, data: list, n_frames: int) -> None:
@@ -93,19 +91,18 @@ def run(name: str, data: list, n_frames: int) -> None:
         print(f"  {label:<11} {dims:>4} {order:>2} {rates['kdtree']:>13,.0f} "
               f"{rates['brute']:>11,.0f} {rates['kdtree'] / rates['brute']:>8.1f}x")
     print(f"  all four processes, {n_frames} frames: kd-tree {totals['kdtree']:.2f} s, "
-          f"brute force {totals['brute']:.2f} s")
+          f"brute force {totals['brute']:.2f} s (CPU time of this process, one thread)")
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=30_000)
     args = parser.parse_args()
+    if hasattr(os, "sched_setaffinity"):  # one core, as the target says
+        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
     with threadpool_limits(limits=1):
         if BANDAI.is_dir():
-            try:
-                run("Bandai 'happy' (4 files, 30 fps)", bandai_emotion(), args.frames)
-            except ImportError as exc:  # the pipeline's modules are not all there yet
-                print(f"\nBandai data skipped: {exc}")
+            run("Bandai 'happy' (4 files, 30 fps)", bandai_emotion(), args.frames)
         else:
             print(f"\n{BANDAI} absent: synthetic data only")
         run("synthetic emotion (4 x 8 s at 200 fps)", synthetic_emotion(), args.frames)

@@ -13,8 +13,8 @@ has every bone along its local X; the CMU and Mixamo rigs are T-poses; the demo 
 T-pose with Y-up bones in the legs), so limits cannot be written on the raw channels. Each
 mapped joint ``j`` gets instead an *anatomical frame* and a *neutral posture*:
 
-- the **body frame** is read from the rest offsets of the pelvis: ``up`` points from the
-  pelvis to the first torso joint, ``left`` from the right to the left hip, and
+- the **body frame** is read from the rest offsets: ``up`` points from the pelvis to the
+  neck, ``left`` from the right to the left hip (made orthogonal to ``up``), and
   ``fwd = left x up``. Directions below are in this frame.
 - the **anatomical frame** of joint ``j`` has its ``y`` axis along the bone (towards the
   joint's child, constant in the joint's local coordinates), ``z`` along ``fwd`` made
@@ -65,6 +65,7 @@ __all__ = [
     "body_model",
     "rotation_exp",
     "left_jacobian",
+    "exp_and_left_jacobian",
     "deviation_from_angles",
     "angles_from_deviation",
     "deviations_from_local",
@@ -149,6 +150,17 @@ def left_jacobian(v: np.ndarray) -> np.ndarray:
     _, b, c = _exp_coefficients(np.linalg.norm(v, axis=-1))
     k = _hat(v)
     return np.eye(3) + b[..., None, None] * k + c[..., None, None] * (k @ k)
+
+
+def exp_and_left_jacobian(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`rotation_exp` and :func:`left_jacobian` of ``v`` (..., 3) in one pass."""
+    v = np.asarray(v, dtype=np.float64)
+    a, b, c = _exp_coefficients(np.linalg.norm(v, axis=-1))
+    k = _hat(v)
+    k2 = k @ k
+    b, k_b = b[..., None, None], b[..., None, None] * k
+    return (np.eye(3) + a[..., None, None] * k + b * k2,
+            np.eye(3) + k_b + c[..., None, None] * k2)
 
 
 def _rot_y(t: np.ndarray) -> np.ndarray:
@@ -436,8 +448,8 @@ def body_model(skeleton: Skeleton, chain_map: ChainMap, *,
     n = skeleton.n_joints
     rest = _rest_positions(skeleton)
     pelvis = roles["pelvis"]
-    torso, leg_l, leg_r = chains["torso"], chains["leg_l"], chains["leg_r"]
-    up = _unit(rest[torso[1]] - rest[pelvis])
+    leg_l, leg_r = chains["leg_l"], chains["leg_r"]
+    up = _unit(rest[roles["neck"]] - rest[pelvis])  # the whole trunk, not a tilted first bone
     body = _lateral_frame(rest[leg_l[0]] - rest[leg_r[0]], up)
     ref = _check_reference(reference, n)
     ref_global = _global_rotations(skeleton, ref)
@@ -584,7 +596,9 @@ def joint_angles(model: BodyModel, rotations: np.ndarray) -> dict[str, np.ndarra
     Returns
     -------
     dict of role to array of shape (F, 3), radians
-        The angles ``(x, z, twist)`` as the IK model sees the posture. A hinge joint
+        The angles ``(x, z, twist)`` as the IK model sees the posture. A joint that may
+        swing but not twist (the clavicle, whose twist moves no joint) hands its twist to
+        its chain child, which shares its neutral bone axis. A hinge joint
         (``dofs == ("x",)``) bends its bone by ``x`` only; a recording that bends it in
         another plane is rewritten exactly as the same bend in the hinge plane, the
         plane's turn moved into the parent's twist (``exp([x, 0, z]) =
@@ -595,13 +609,27 @@ def joint_angles(model: BodyModel, rotations: np.ndarray) -> dict[str, np.ndarra
     out: dict[str, np.ndarray] = {}
     for chain in model.chains.values():
         previous = None
+        carry = None  # the twist of a joint without one, handed to its chain child
         for spec in chain:
-            angles = angles_from_deviation(dev[:, spec.joint])
+            d = dev[:, spec.joint] if carry is None else carry @ dev[:, spec.joint]
+            angles = angles_from_deviation(d)
+            carry = None
+            if "twist" not in spec.dofs and spec.dofs != ("x",):
+                # Ry(t) D_child turns the child's frame about the shared bone axis
+                carry = _rot_y(angles[:, 2])
+                angles = angles.copy()
+                angles[:, 2] = 0.0
             if spec.dofs == ("x",) and previous is not None:
                 bend = np.hypot(angles[:, 0], angles[:, 1])
                 turn = np.arctan2(-angles[:, 1], angles[:, 0])
-                if spec.lower[0] + spec.upper[0] < 0:  # a hinge that bends negatively
-                    bend, turn = -bend, turn + np.pi
+                # of the two exact forms (bend, turn) and (-bend, turn + pi), the one whose
+                # bend the hinge allows, else the one with the smaller turn (a bend about
+                # x then keeps its sign and the parent's twist)
+                lo, hi = spec.lower[0], spec.upper[0]
+                fits, fits_flipped = (bend >= lo) & (bend <= hi), (-bend >= lo) & (-bend <= hi)
+                flip = np.where(fits == fits_flipped, np.abs(turn) > np.pi / 2, fits_flipped)
+                bend = np.where(flip, -bend, bend)
+                turn = np.where(flip, _wrap(turn + np.pi), turn)
                 # an almost straight joint has no bend plane: keep it, and its small
                 # off-plane bend (under 3 degrees) shows in ``z``
                 straight = np.abs(bend) < np.radians(3.0)
@@ -679,7 +707,7 @@ def standing_frame(skeleton: Skeleton, chain_map: ChainMap, rotations: np.ndarra
     roles, chains = chain_roles(chain_map)
     rest = _rest_positions(skeleton)
     pelvis = roles["pelvis"]
-    up_local = _unit(rest[chains["torso"][1]] - rest[pelvis])
+    up_local = _unit(rest[roles["neck"]] - rest[pelvis])
     glob = _global_rotations(skeleton, rotations)
     up = glob[:, pelvis] @ up_local
     cost = np.zeros(len(rotations))

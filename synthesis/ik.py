@@ -41,8 +41,8 @@ from synthesis.chains import (
     BodyModel,
     JointSpec,
     body_model,
+    exp_and_left_jacobian,
     joint_angles,
-    left_jacobian,
     rotation_exp,
     standing_frame,
 )
@@ -72,7 +72,18 @@ TARGET_ROLES = {"head": "head", "hand_l": "hand_l", "hand_r": "hand_r", "elbow_l
 # elbow out of the clavicle's short reach. Such a *sphere* target is met anywhere on the
 # sphere of that radius around the given centre target.
 _SPHERES = {"shoulder_l": "elbow_l", "shoulder_r": "elbow_r"}
-_SPHERE_SLACK = 0.02  # of the radius: misses the clavicle can absorb are not pulled at
+# Floor of the Levenberg damping, relative to the squared chain length: directions that
+# move a target by less than ~1 % of the chain length per radian (the upper arm's twist
+# when the elbow is straight) count as free, so the posture prior, not noise, sets them.
+_MIN_DAMPING = 1e-4
+# Dead zone of a sphere target, as a fraction of its radius: misses the clavicle can
+# absorb do not pull the torso.
+_SPHERE_SLACK = 0.02
+# A warm-started posture's prior pulls it towards its predecessor (least joint velocity)
+# and by this share towards standing, so it cannot drift far from a natural posture.
+_STANDING_SHARE = 0.1
+_STEP_TOL = 1e-2  # radians: a posture is settled when no angle moves more
+_MAX_SWING = np.radians(170.0)  # longest swing of a joint, whatever its box allows
 _JOINT_ROLES = {**TARGET_ROLES, "shoulder_l": "shoulder_l", "shoulder_r": "shoulder_r"}
 # Starting angles of the first frame (degrees, left side): standing with the arms down,
 # knees and elbows slightly bent so the first steps bend them the right way.
@@ -83,7 +94,7 @@ _STANDING_GUESS = {"shoulder": {"z": -75.0}, "elbow": {"x": 15.0}, "knee": {"x":
 # clavicle and shoulder share the reach) and the thigh's twist (the knee's swivel). The
 # shoulders, elbows, knees and the thigh's swing are fixed by the targets.
 # Kinds absent from the table have all their angles pulled.
-_PRIOR_PULLED = {"shoulder": (), "elbow": (), "knee": (), "hip": ("twist",)}
+_PRIOR_PULLED = {"shoulder": ("twist",), "elbow": (), "knee": (), "hip": ("twist",)}
 
 
 @dataclass(frozen=True, eq=False)
@@ -315,21 +326,24 @@ def _chain_fk(chain: ChainSolver, theta: np.ndarray, group: np.ndarray, base_r: 
         full[:, list(chain.dof_axes[s])] = theta[:, chain.slices[s]]
         swing_vec = np.zeros((b, 3))  # (x, 0, z)
         swing_vec[:, 0], swing_vec[:, 2] = full[:, 0], full[:, 1]
-        swing = rotation_exp(swing_vec)
+        if jacobian:
+            swing, jl = exp_and_left_jacobian(swing_vec)
+        else:
+            swing, jl = rotation_exp(swing_vec), None
         dev = swing @ _rot_y(full[:, 2]) if 2 in chain.dof_axes[s] else swing
         frame = parent_r @ frames[:, i]
         rot[i] = frame @ dev @ axes_t[:, i]
         devs[:, s] = dev
-        saved.append((s, i, frame, swing, swing_vec))
+        saved.append((s, i, frame, swing, jl))
     target_pos = np.stack([pos[t] for t in chain.target_path], axis=1)
     if not jacobian:
         return target_pos, None, devs
     jac = np.zeros((b, len(chain.target_path), 3, chain.n))
-    for s, i, frame, swing, swing_vec in saved:
+    for s, i, frame, swing, jl in saved:
         axes = chain.dof_axes[s]
         omegas = []
         if 0 in axes or 1 in axes:
-            jl = frame @ left_jacobian(swing_vec)
+            jl = frame @ jl
             omegas += [jl[:, :, 0 if a == 0 else 2] for a in axes if a != 2]
         if 2 in axes:
             omegas.append((frame @ swing)[:, :, 1])
@@ -381,7 +395,8 @@ def _weighted_jacobian(chain: ChainSolver, jac: np.ndarray, proj: np.ndarray | N
 def solve_postures(chain: ChainSolver, theta0: np.ndarray, group: np.ndarray,
                    base_r: np.ndarray, base_p: np.ndarray, goal: np.ndarray,
                    fixed: np.ndarray, *, max_iter: int, tol: float, prior: float,
-                   damping: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                   damping: float, toward: np.ndarray | None = None,
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Levenberg-Marquardt on a batch of postures of one chain, inside the joint limits.
 
     Minimises ``sum_t w_t^2 |goal_t - p_t(theta)|^2 + mu |theta - standing|^2`` over the
@@ -419,9 +434,10 @@ def solve_postures(chain: ChainSolver, theta0: np.ndarray, group: np.ndarray,
         Distance of each target from its goal.
     iterations : int array of shape (B,)
     """
-    lower, upper, standing = chain.lower[group], chain.upper[group], chain.standing[group]
+    lower, upper = chain.lower[group], chain.upper[group]
+    standing = chain.standing[group] if toward is None else toward
     radius, pulled = chain.radius[group], chain.pulled[group] * prior
-    theta = np.clip(theta0, lower, upper)
+    theta = _cap_swing(chain, np.clip(theta0, lower, upper))
     b = len(theta)
     scale = float(np.mean(np.sum((goal - base_p[:, None, :]) ** 2, axis=-1))) + 1e-12
     lam = np.full(b, damping * scale)
@@ -431,52 +447,71 @@ def solve_postures(chain: ChainSolver, theta0: np.ndarray, group: np.ndarray,
     iterations = np.zeros(b, dtype=np.int64)
     m = res.shape[1]
     eye_m = np.eye(m)
-    step_tol = 1e-3  # radians: the prior's pull has settled
+    step_tol = _STEP_TOL  # radians: the prior's pull has settled
     accept = (tol * float(chain.weights.min())) ** 2
     active = np.arange(b)
+    # target positions and Jacobian at the current angles, kept from the accepted trial
+    cache_pos, cache_jac, _ = _chain_fk(chain, theta, group, base_r, base_p, fixed,
+                                        jacobian=True)
     for _ in range(max_iter):
         if active.size == 0:
             break
         th, g = theta[active], group[active]
-        pos_a, jac, _ = _chain_fk(chain, th, g, base_r[active], base_p[active], fixed[active],
-                                  jacobian=True)
+        pos_a, jac = cache_pos[active], cache_jac[active]
         r, proj = _residual(chain, pos_a, goal[active], radius[active])
         jac = _weighted_jacobian(chain, jac, proj, radius[active])
         grad = np.einsum("bij,bi->bj", jac, r)
-        toward = pulled[active] * (standing[active] - th)
+        pull_to = pulled[active] * (standing[active] - th)
         # freeze the angles at a limit that the targets push further out; the prior
         # never pulls an angle into its limit
         at_low, at_high = th <= lower[active] + 1e-12, th >= upper[active] - 1e-12
         free = ~((at_low & (grad < 0)) | (at_high & (grad > 0)))
         jac = jac * free[:, None, :]
-        toward = np.where((at_low & (toward < 0)) | (at_high & (toward > 0)) | ~free, 0.0,
-                          toward)
+        pull_to = np.where((at_low & (pull_to < 0)) | (at_high & (pull_to > 0)) | ~free, 0.0,
+                           pull_to)
         jjt = np.einsum("bij,bkj->bik", jac, jac)
         # damped least squares for the targets, plus the prior's pull projected onto
         # the null space of the targets (Liegeois 1977): it never disturbs them
         task = np.linalg.solve(jjt + lam[active, None, None] * eye_m, r[..., None])[..., 0]
-        pull = np.einsum("bij,bj->bi", jac, toward)
-        pull = np.linalg.solve(jjt + 1e-8 * scale * eye_m, pull[..., None])[..., 0]
-        step = np.einsum("bij,bi->bj", jac, task - pull) + toward
-        trial = np.clip(th + step, lower[active], upper[active])
-        pos_t, _, _ = _chain_fk(chain, trial, g, base_r[active], base_p[active], fixed[active],
-                                jacobian=False)
+        pull = np.einsum("bij,bj->bi", jac, pull_to)
+        pull = np.linalg.solve(jjt + _MIN_DAMPING * scale * eye_m, pull[..., None])[..., 0]
+        step = np.einsum("bij,bi->bj", jac, task - pull) + pull_to
+        trial = _cap_swing(chain, np.clip(th + step, lower[active], upper[active]))
+        pos_t, jac_t, _ = _chain_fk(chain, trial, g, base_r[active], base_p[active],
+                                    fixed[active], jacobian=True)
         res_t, _ = _residual(chain, pos_t, goal[active], radius[active])
         cost_t = np.einsum("bi,bi->b", res_t, res_t)
         better = (cost_t <= cost[active]) | (cost_t <= accept)
         iterations[active] += 1
         good = active[better]
         theta[good], res[good], cost[good] = trial[better], res_t[better], cost_t[better]
-        lam[good] = np.maximum(lam[good] * 0.2, 1e-9 * scale)
+        cache_pos[good], cache_jac[good] = pos_t[better], jac_t[better]
+        lam[good] = np.maximum(lam[good] * 0.2, _MIN_DAMPING * scale)
         lam[active[~better]] *= 10.0
         moved = np.max(np.abs(trial - th), axis=1)
         done = ((better & (moved < step_tol) & (cost[active] <= accept))
                 | (lam[active] > 1e6 * scale))
         active = active[~done]
-    pos, _, _ = _chain_fk(chain, theta, group, base_r, base_p, fixed, jacobian=False)
-    res, _ = _residual(chain, pos, goal, radius)
-    error = np.linalg.norm(res.reshape(pos.shape), axis=-1) / chain.weights
+    res, _ = _residual(chain, cache_pos, goal, radius)
+    error = np.linalg.norm(res.reshape(cache_pos.shape), axis=-1) / chain.weights
     return theta, error, iterations
+
+
+def _cap_swing(chain: ChainSolver, theta: np.ndarray) -> np.ndarray:
+    """Shorten swings longer than :data:`_MAX_SWING` (in place; returns ``theta``).
+
+    The limit box on ``(x, z)`` has corners beyond a half turn, where the swing-twist
+    angles of a rotation stop being unique; capping the swing keeps every output
+    posture's angles the ones the box checked. The cap moves the swing towards zero
+    along its own direction, so it never leaves the box (which contains zero).
+    """
+    for s, axes in enumerate(chain.dof_axes):
+        if 0 in axes and 1 in axes:
+            cols = [chain.slices[s].start + axes.index(0), chain.slices[s].start + axes.index(1)]
+            swing = theta[:, cols]
+            norm = np.linalg.norm(swing, axis=1, keepdims=True)
+            theta[:, cols] = swing * np.minimum(1.0, _MAX_SWING / np.maximum(norm, 1e-12))
+    return theta
 
 
 def deviations_of(chain: ChainSolver, theta: np.ndarray, group: np.ndarray) -> np.ndarray:
@@ -590,9 +625,12 @@ def _solve_frames(state: _State, frames: np.ndarray, *, cold: bool, max_iter: in
             theta0 = chain.standing[group]
         else:
             theta0 = np.concatenate([state.theta[c][frames - 1, g] for g in range(groups)])
+        # the prior pulls a warm-started posture mostly towards its predecessor (least
+        # joint velocity, so redundant joints do not jitter), a little towards standing
+        toward = None if cold else theta0 + _STANDING_SHARE * (chain.standing[group] - theta0)
         th, err, its = solve_postures(chain, theta0, group, base_r, base_p, goal, path_fixed,
                                       max_iter=max_iter, damping=1e-2 if cold else 1e-4,
-                                      **state.options)
+                                      toward=toward, **state.options)
         dev = deviations_of(chain, th, group)
         for g in range(groups):
             rows = slice(g * size, (g + 1) * size)
@@ -848,7 +886,8 @@ def solve_ik(trajectories: Trajectories, skeleton: Skeleton, chain_map: ChainMap
     solution = solve_in_pelvis_frame(
         model, targets, fixed=fixed, segment=segment, max_iter=max_iter,
         first_iter=first_iter, tol=1e-4 * _leg_length(model) if tol is None else tol,
-        prior=prior, repair=2e-3 * _leg_length(model), initial=None if initial is None else _chain_angles(model, initial))
+        prior=prior, repair=5e-3 * _leg_length(model),
+        initial=None if initial is None else _chain_angles(model, initial))
     local = solution.local
     root, translations = _place_pelvis(model, local, trajectories.root_positions, root_r)
     motion = motion_from_local_rotations(skeleton, local, root, trajectories.frame_time,

@@ -318,8 +318,6 @@ def lgb_generate(
     ones = np.ones(k_max)
     state = model.states[start].copy()
     k_query = k_max if k_max > 1 else [1]  # an int k of 1 would return scalars
-    k_min_query = k_min if k_min > 1 else [1]
-    bound = np.nextafter(radius0, np.inf)  # the query's bound is strict, r0 is inclusive
     brute = neighbour_search == "brute"
     # Ufunc reductions, take() and dot products with ones instead of the ndarray methods:
     # this loop runs once per generated frame, and the methods' wrappers would cost as much
@@ -329,20 +327,16 @@ def lgb_generate(
         if brute:
             distances, nearest = _brute_force_query(states, state, k_max)
         else:
-            # Bounded by r0 the search prunes most of the tree; too few inside r0 means the
-            # radius must grow to the k_min-th neighbour, which takes a second query.
-            distances, nearest = tree.query(state, k=k_query, distance_upper_bound=bound)
-            if distances[k_min - 1] > radius0:
-                distances, nearest = tree.query(state, k=k_min_query)
-        k = min(max(int(np.searchsorted(distances, radius0, side="right")), k_min), k_max)
+            distances, nearest = tree.query(state, k=k_query)
+        k = min(max(int(distances.searchsorted(radius0, side="right")), k_min), k_max)
         if k < len(distances):
             distances, nearest = distances[:k], nearest[:k]
         radius = distances[-1]
         if radius > 0:
-            cumulative = np.cumsum(np.exp(distances * distances * (-0.5 / (radius * radius))))
+            cumulative = np.exp(distances * distances * (-0.5 / (radius * radius))).cumsum()
         else:  # every neighbour duplicates the current state
             cumulative = np.arange(1.0, k + 1.0)
-        drawn = min(int(np.searchsorted(cumulative, uniforms[t] * cumulative[-1], side="right")),
+        drawn = min(int(cumulative.searchsorted(uniforms[t] * cumulative[-1], side="right")),
                     k - 1)
         succ = successors.take(nearest, axis=0)
         deviation = succ - (ones[:k] @ succ) / k
@@ -351,7 +345,7 @@ def lgb_generate(
         # Cell index per dimension in 0 .. subdivisions - 1 across [-half_width, half_width],
         # folded into one exact integer code per successor (a float, < 2^53).
         codes = minimum(np.floor(deviation * scale + half_cells), ceiling) @ powers
-        members = np.flatnonzero(codes == codes[drawn])
+        members = (codes == codes[drawn]).nonzero()[0]
         n_members = len(members)
         frame = (ones[:n_members] @ succ.take(members, axis=0)) / n_members
         if observed.size:

@@ -27,9 +27,10 @@ reproducible from one seed.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
+from scipy.signal import butter, sosfiltfilt
 from scipy.spatial.transform import Rotation
 
 from synthesis.chains import body_model, standing_frame
@@ -287,8 +288,17 @@ class ResampledTrajectories:
         return out
 
 
+def _lowpass(frames: np.ndarray, cutoff_hz: float, fps: float) -> np.ndarray:
+    """Zero-phase 4th-order Butterworth low-pass (2nd order, forward and backward)."""
+    sos = butter(2, cutoff_hz, fs=fps, output="sos")
+    if len(frames) < 2:
+        return frames
+    return sosfiltfilt(sos, frames, axis=0, padlen=min(9, len(frames) - 1))
+
+
 def _check_resample(trajectories: Sequence[Trajectories], n_frames: int,
-                    neighbours: tuple[int, int] | None) -> tuple[int, int]:
+                    neighbours: tuple[int, int] | None,
+                    lowpass_hz: float | None) -> tuple[int, int]:
     if isinstance(n_frames, bool) or not isinstance(n_frames, int | np.integer) or n_frames < 1:
         raise ValueError(f"`n_frames` must be a positive integer, got {n_frames!r}")
     if len(trajectories) == 0:
@@ -296,6 +306,10 @@ def _check_resample(trajectories: Sequence[Trajectories], n_frames: int,
     rates = sorted({round(t.fps, 6) for t in trajectories})
     if len(rates) > 1:
         raise ValueError(f"the inputs mix frame rates {rates} fps: resample them to one first")
+    nyquist = trajectories[0].fps / 2
+    if lowpass_hz is not None and not (np.isfinite(lowpass_hz) and 0 < lowpass_hz < nyquist):
+        raise ValueError(f"`lowpass_hz` must lie strictly between 0 and {nyquist:g} Hz (half "
+                         f"the frame rate), got {lowpass_hz!r}")
     if not all(t.heading_invariant for t in trajectories):
         raise ValueError("`trajectories` must be heading invariant (heading_invariant=True)")
     if neighbours is None:
@@ -315,6 +329,7 @@ def resample_trajectories(
     transition_length: int | None = None,
     neighbours: tuple[int, int] | None = None,
     neighbour_search: NeighbourSearch = "kdtree",
+    lowpass_hz: float | None = None,
 ) -> ResampledTrajectories:
     """New trajectories of one emotion: closed trajectories, then the four LGB processes.
 
@@ -335,12 +350,19 @@ def resample_trajectories(
         of one pass; on small 30 fps sets fewer (e.g. ``(8, 15)``, the same time span)
         keep the spread of the positions better but copy more (see the report).
     neighbour_search : {"kdtree", "brute"}
+    lowpass_hz : float, optional
+        Cut-off of a zero-phase Butterworth low-pass applied to the generated targets
+        (not to the observed root samples). Not in the paper, off by default: each LGB
+        step may jump to another grid cell, which shows as frame-to-frame jitter; about
+        5-8 Hz removes it (on the Bandai data the acceleration KS falls from ~0.6-0.9 to
+        ~0.3-0.5) while the movement itself lies below that.
 
     Returns
     -------
     ResampledTrajectories
+        With ``lowpass_hz``, ``results[...].frames`` are the filtered frames.
     """
-    k_min, k_max = _check_resample(trajectories, n_frames, neighbours)
+    k_min, k_max = _check_resample(trajectories, n_frames, neighbours, lowpass_hz)
     closed = close_emotion(trajectories, transition_length=transition_length)
     if not isinstance(rng, np.random.Generator):
         if rng is not None and (isinstance(rng, bool) or not isinstance(rng, int | np.integer)):
@@ -355,6 +377,12 @@ def resample_trajectories(
         result = lgb_generate(model, int(n_frames), rng=stream,
                               observed_columns=process.observed_columns,
                               neighbour_search=neighbour_search)
+        if lowpass_hz is not None:
+            smooth = [c for c in range(len(process.columns))
+                      if c not in process.observed_columns]
+            frames = result.frames.copy()
+            frames[:, smooth] = _lowpass(frames[:, smooth], lowpass_hz, trajectories[0].fps)
+            result = replace(result, frames=frames)
         results[process.name] = result
         start = 0
         for block in process.blocks:
@@ -402,6 +430,7 @@ def resample_motions(
     rng: np.random.Generator | int | None = None,
     transition_length: int | None = None,
     neighbours: tuple[int, int] | None = None,
+    lowpass_hz: float | None = None,
     **ik_options,
 ) -> ResampledMotion:
     """Motions of one emotion in, a new motion of ``n_frames`` frames out (section 5-6).
@@ -411,7 +440,7 @@ def resample_motions(
     motions : sequence of Motion
         One emotion, any actions, one frame rate, skeletons the mapping recognises.
     n_frames : int
-    rng, transition_length, neighbours
+    rng, transition_length, neighbours, lowpass_hz
         See :func:`resample_trajectories`.
     **ik_options
         Passed to :func:`synthesis.ik.solve_ik`.
@@ -426,7 +455,7 @@ def resample_motions(
     inputs = emotion_trajectories(motions, chain_maps=chain_maps)
     resampled = resample_trajectories(inputs, n_frames, rng=rng,
                                       transition_length=transition_length,
-                                      neighbours=neighbours)
+                                      neighbours=neighbours, lowpass_hz=lowpass_hz)
     skeleton, chain_map = motions[0].skeleton, chain_maps[0]
     try:
         body_model(skeleton, chain_map)

@@ -119,6 +119,19 @@ def resample_to_bvh(paths: Sequence[str | os.PathLike], out: str | os.PathLike, 
     from synthesis.resample import resample_motions
 
     motions = [load(p) for p in paths]
-    result = resample_motions(motions, n_frames=n_frames, seed=seed)
+    result = resample_motions(motions, int(n_frames), rng=int(seed))
     write_bvh(result.motion, out)
-    return dict(result.report)
+    return _json_ready(result.resampled.report(result.inputs))
+
+
+def _json_ready(value):
+    """Turn numpy scalars and arrays inside a report into plain JSON values."""
+    if isinstance(value, dict):
+        return {str(k): _json_ready(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_json_ready(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    return value

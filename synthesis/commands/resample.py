@@ -6,7 +6,8 @@ inputs' trajectories are closed by transitions, re-sampled by the four LGB proce
 Options: ``--report R.json`` (LGB statistics per process: distribution, speed and
 acceleration distances to the input, share of new states, longest copied run; IK errors
 and timings), ``--trajectories-out T.npz`` (the generated trajectories),
-``--neighbours K_MIN K_MAX`` (neighbourhood size, default 50 100).
+``--neighbours K_MIN K_MAX`` (neighbourhood size, default 50 100), ``--lowpass HZ``
+(zero-phase low-pass of the generated targets, off by default).
 """
 
 from __future__ import annotations
@@ -51,6 +52,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="also write the generated trajectories (npz)")
     parser.add_argument("--neighbours", type=int, nargs=2, metavar=("K_MIN", "K_MAX"),
                         default=None, help="neighbourhood size bounds (default 50 100)")
+    parser.add_argument("--lowpass", type=float, default=None, metavar="HZ",
+                        help="low-pass the generated targets at HZ (off by default; 6 "
+                             "removes the frame-to-frame jitter of the LGB)")
     _parse_options_between_paths(parser)
 
 
@@ -90,7 +94,8 @@ def run(args: argparse.Namespace) -> int:
     motions = [read_bvh(path) for path in inputs]
     start = time.perf_counter()
     result = resample_motions(motions, args.frames, rng=args.seed,
-                              neighbours=tuple(args.neighbours) if args.neighbours else None)
+                              neighbours=tuple(args.neighbours) if args.neighbours else None,
+                              lowpass_hz=args.lowpass)
     seconds = time.perf_counter() - start
     write_bvh(result.motion, output)
     if args.trajectories_out:
@@ -100,7 +105,7 @@ def run(args: argparse.Namespace) -> int:
             "inputs": [str(p) for p in inputs], "output": str(output), "frames": args.frames,
             "seed": args.seed, "fps": motions[0].fps, "unit": "file unit",
             "transition_frames": result.resampled.closed.transition_frames,
-            "neighbours": list(result.resampled.neighbours),
+            "neighbours": list(result.resampled.neighbours), "lowpass_hz": args.lowpass,
             "processes": result.resampled.report(result.inputs),
             "ik": {"errors": _ik_summary(result.ik.errors), "seconds": result.ik.seconds,
                    "frames_per_second": result.ik.frames_per_second},

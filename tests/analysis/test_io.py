@@ -78,3 +78,27 @@ def test_bad_boolean_and_missing_file(export, tmp_path):
         load_responses(bad)
     with pytest.raises(OSError, match="no such file"):
         load_responses(tmp_path / "absent.csv")
+
+
+def test_platform_encoding(export):
+    """studies/selectors.py writes booleans as 0/1, may leave served_at empty, adds columns."""
+    platform = export.assign(
+        correct=export["correct"].astype(int),
+        watched_to_end=export["watched_to_end"].astype(int),
+        too_fast=0,
+        participant_status="completed",
+        served_at=[t.isoformat() for t in export["served_at"]],
+        answered_at=[t.isoformat() for t in export["answered_at"]],
+    )
+    platform.loc[0, "served_at"] = ""
+    loaded = load_responses(platform)
+    assert loaded["correct"].dtype == bool and loaded["too_fast"].dtype == bool
+    assert pd.isna(loaded.loc[0, "served_at"]) and loaded["answered_at"].notna().all()
+    assert (loaded["participant_status"] == "completed").all()
+
+
+def test_correct_must_match_the_emotions(export):
+    bad = export.copy()
+    bad.loc[3, "correct"] = not bad.loc[3, "correct"]
+    with pytest.raises(ValueError, match="correct disagrees .* in row 4"):
+        load_responses(bad)

@@ -52,6 +52,15 @@ def test_filter_within_each_group(scores):
     assert "excluded" not in scores.columns
 
 
+def test_one_fence_over_everyone(scores):
+    out = tukey_filter(scores, group_col=None)
+    fence = tukey_fences(scores["score"])
+    assert (out["fence_low"] == fence.low).all() and (out["fence_high"] == fence.high).all()
+    # Q1 = 0.33, Q3 = 0.70 over both groups: the groups differ so much that nobody is outside
+    assert (fence.q1, fence.q3) == (0.33, 0.7)
+    assert out.loc[out["excluded"], "participant"].tolist() == ["b6"]  # only the NaN score
+
+
 def test_exclusion_log(scores):
     log = exclusion_log(tukey_filter(scores))
     assert log.columns.tolist() == [

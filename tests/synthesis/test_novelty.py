@@ -126,3 +126,77 @@ def test_noise_is_new_but_unfaithful() -> None:
 def test_rejects_bad_input(call, match: str) -> None:
     with pytest.raises(ValueError, match=match):
         call()
+
+
+# --- on the real Bandai data: one emotion = the four actions of one style -----------------
+
+STYLES = ("angry", "happy", "normal", "sad", "tired")
+
+
+@pytest.fixture(scope="module")
+def bandai_lgb(bandai_dir):
+    """Per style: the input trajectories and 6,000 LGB frames (seeded)."""
+    from synthesis.bvh import read_bvh
+    from synthesis.resample import emotion_trajectories, resample_trajectories
+
+    out = {}
+    for style in STYLES:
+        files = sorted(bandai_dir.glob(f"dataset-1_*_{style}_001.bvh"))
+        inputs = emotion_trajectories([read_bvh(p) for p in files])
+        out[style] = (inputs, resample_trajectories(inputs, 6000, rng=11))
+    return out
+
+
+@pytest.mark.parametrize("style", STYLES)
+def test_lgb_output_is_new_on_real_data(bandai_lgb, style: str) -> None:
+    inputs, resampled = bandai_lgb[style]
+    for name, report in resampled.report(inputs).items():
+        # a third or more of the frames lie off every observed (or transition) frame by
+        # more than a tenth of a typical frame-to-frame step ...
+        assert report["novel_share"] > 0.3, name
+        # ... and nothing replays the data for even a third of a second (10 frames)
+        assert report["longest_copied_run"] <= 10, name
+
+
+def test_lgb_output_keeps_the_statistics_of_its_emotion(bandai_lgb) -> None:
+    from synthesis.resample import PROCESSES, trajectory_features
+
+    def position_ks(style: str, of: str) -> float:
+        """Mean per-dimension KS of style's output against of's input, summed over
+        the four processes."""
+        resampled = bandai_lgb[style][1]
+        total = 0.0
+        for process in PROCESSES:
+            observed = np.concatenate([trajectory_features(t)[:, process.columns]
+                                       for t in bandai_lgb[of][0]])
+            total += float(np.mean(ks_statistics(observed, resampled.results[process.name].frames)))
+        return total
+
+    for style in STYLES:
+        own = position_ks(style, style)
+        others = {other: position_ks(style, other) for other in STYLES if other != style}
+        # the output's postures are distributed like its own emotion's, more than like
+        # any other emotion's (the emotion survives the resampling)
+        assert own < min(others.values()), (style, own, others)
+        assert own / 4 < 0.6
+        # Absolute distances stay bounded, though far from zero: an emotion here is 20 s of
+        # four unlike actions, and the chain dwells on some of them longer than the data
+        # does within 6,000 frames (figures in the lead's note).
+        inputs, resampled = bandai_lgb[style]
+        for name, report in resampled.report(inputs).items():
+            assert report["speed_ks"] < 0.65, (style, name)
+            assert max(report["wasserstein"]) < 2.0, (style, name)
+
+
+def test_lowpass_brings_the_acceleration_closer_to_the_data(bandai_lgb) -> None:
+    from synthesis.resample import resample_trajectories
+
+    inputs, plain = bandai_lgb["happy"]
+    smooth = resample_trajectories(inputs, 6000, rng=11, lowpass_hz=6.0)
+    before, after = plain.report(inputs), smooth.report(inputs)
+    for name in before:
+        # the LGB's cell-to-cell jumps are jitter: filtering them out brings the
+        # acceleration distribution nearer the actor's, and keeps the output new
+        assert after[name]["acceleration_ks"] < before[name]["acceleration_ks"], name
+        assert after[name]["acceleration_ks"] < 0.6, name
+        assert after[name]["novel_share"] >= before[name]["novel_share"] - 0.05, name

@@ -178,3 +178,17 @@ def test_cli_refuses_bad_input_in_one_line(bandai_dir: Path, tmp_path: Path) -> 
     _assert_one_line_error(_cli(good, str(faster), "--frames", "10", "--seed", "1", out),
                            "frame rates")
     assert not Path(out).exists()
+
+
+def test_lowpass_keeps_the_observed_root_and_checks_its_cutoff(happy: list) -> None:
+    result = resample_trajectories(happy, 300, rng=2, lowpass_hz=6.0)
+    lower = result.results["lower_body"]
+    drawn = result.closed.frames[lower.source][:, feature_columns(("root",))]
+    np.testing.assert_array_equal(lower.frames[:, 6:9], drawn)
+    plain = resample_trajectories(happy, 300, rng=2)
+    jitter = [np.abs(np.diff(r.trajectories.targets["hand_r"], n=2, axis=0)).mean()
+              for r in (plain, result)]
+    assert jitter[1] < 0.5 * jitter[0]
+    for bad in (0.0, 16.0, -1.0):  # the Nyquist frequency is 15 Hz
+        with pytest.raises(ValueError, match="`lowpass_hz`"):
+            resample_trajectories(happy, 10, lowpass_hz=bad)

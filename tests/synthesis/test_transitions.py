@@ -125,3 +125,39 @@ def test_a_single_sequence_loops_onto_itself() -> None:
 def test_rejects_bad_input(sequences: list, length: int, match: str) -> None:
     with pytest.raises(ValueError, match=match):
         close_trajectories(sequences, transition_frames=length)
+
+
+@pytest.mark.parametrize("style", ["angry", "happy", "normal", "sad", "tired"])
+def test_real_closed_trajectories_move_like_the_recordings(bandai_dir, style: str) -> None:
+    # One emotion of the Bandai set: the four actions, 30 fps, so L = 38 frames.
+    from synthesis.bvh import read_bvh
+    from synthesis.resample import (
+        close_emotion,
+        emotion_trajectories,
+        feature_columns,
+        trajectory_features,
+    )
+
+    files = sorted(bandai_dir.glob(f"dataset-1_*_{style}_001.bvh"))
+    inputs = emotion_trajectories([read_bvh(p) for p in files])
+    features = [trajectory_features(t) for t in inputs]
+    closed = close_emotion(inputs)
+    length = closed.transition_frames
+    assert length == transition_frames(30.0) == 38
+    w = minimum_jerk_weights(length)
+    dw, d2w = np.abs(np.diff(w)).max(), np.abs(np.diff(w, 2)).max()
+    for block in ("head", "hand_l", "hand_r", "elbow_l", "elbow_r", "foot_l", "foot_r"):
+        columns = feature_columns([block])
+        natural = [np.concatenate([_steps(f[:, columns], n) for f in features]).max()
+                   for n in (1, 2)]
+        for (i, j), where in closed.transition_slices.items():
+            walk = closed.frames[np.r_[closed.core_slices[i], where, closed.core_slices[j]]]
+            gap = features[j][:length, columns] - features[i][-length:, columns]
+            size = np.linalg.norm(gap, axis=1).max()
+            change = _steps(gap, 1).max()
+            # Along the whole closed walk, speed and acceleration stay within the largest
+            # the actor showed, plus only the blend's own smooth drift w' (head - tail)
+            # (2 w' (head - tail)' + w'' (head - tail) for the acceleration): no jump.
+            assert _steps(walk[:, columns], 1).max() <= natural[0] + dw * size + 1e-9
+            assert _steps(walk[:, columns], 2).max() <= (natural[1] + 2 * dw * change
+                                                        + d2w * size + 1e-9)

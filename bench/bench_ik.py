@@ -1,0 +1,192 @@
+"""Benchmark: whole-body IK frames per second, batched LM versus per-frame scipy.optimize.
+
+Reconstructs motions from their own trajectories (:func:`synthesis.ik.reconstruct`) on one
+core and prints frames per second and the target errors (head, hands, elbows, feet; file
+unit). In the same run, a straightforward baseline solves the same frames one by one with
+``scipy.optimize.least_squares`` (trust-region reflective, box bounds = the joint limits,
+finite-difference Jacobian, warm-started from the previous frame) on the same chain
+model, targets and order (torso, then arms, then legs); its frames per second and errors
+are printed beside ours, on the same frames.
+
+Data: the shared Bandai set (20 files, 30 fps, cm) when ``../shared`` exists beside the
+project; always the demo actor at 200 fps (``synthesis.demo_actor``), or a procedural
+stand-in if that module is absent.
+
+Run: ``.venv/bin/python bench/bench_ik.py [--baseline-frames 40]``. Exits 0.
+"""
+
+from __future__ import annotations
+
+import os
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")  # one core, before numpy loads its BLAS
+
+import argparse  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+from scipy.optimize import least_squares  # noqa: E402
+from threadpoolctl import threadpool_limits  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from synthesis import ik  # noqa: E402
+from synthesis.bvh import read_bvh  # noqa: E402
+from synthesis.chains import body_model, standing_frame  # noqa: E402
+from synthesis.kinematics import local_transforms  # noqa: E402
+from synthesis.mapping import detect_chain_map  # noqa: E402
+from synthesis.skeleton import Motion  # noqa: E402
+from synthesis.trajectories import extract_trajectories  # noqa: E402
+
+BANDAI = ROOT.parent / "shared" / "mocap" / "bandai-namco-1"
+NAMES = ("head", "hand_l", "hand_r", "elbow_l", "elbow_r", "foot_l", "foot_r")
+
+
+def _demo_motions() -> list[tuple[str, Motion]]:
+    try:
+        from synthesis.demo_actor import generate_clip
+    except ImportError:  # the demo actor is not installed: a procedural stand-in
+        return [("synthetic", _synthetic_motion())]
+    return [(f"demo {a} {e}", generate_clip(a, e, rng=0))
+            for a, e in (("walk", "happiness"), ("wave", "sadness"), ("bow", "stress"))]
+
+
+def _synthetic_motion() -> Motion:
+    """A 10 s, 200 fps swaying and reaching motion on the demo skeleton."""
+    from synthesis.demo.skeleton import demo_skeleton
+    from synthesis.kinematics import motion_from_local_rotations
+
+    skeleton = demo_skeleton()
+    chain_map = detect_chain_map(skeleton)
+    model = body_model(skeleton, chain_map)
+    t = np.arange(2000) / 200.0
+    rng = np.random.default_rng(0)
+    local = np.broadcast_to(model.neutral, (len(t),) + model.neutral.shape).copy()
+    from synthesis.chains import deviation_from_angles
+
+    for chain in model.chains.values():
+        for spec in chain:
+            centre = (spec.lower + spec.upper) / 2
+            half = (spec.upper - spec.lower) / 4
+            phase = rng.uniform(0, 2 * np.pi, len(spec.dofs))
+            angles = centre + half * np.sin(2 * np.pi * 0.4 * t[:, None] + phase)
+            j = spec.joint
+            local[:, j] = (model.neutral[j] @ model.axes[j]
+                           @ deviation_from_angles(angles, spec.dofs) @ model.axes[j].T)
+    root = np.column_stack([np.zeros_like(t), 97.0 + 2 * np.sin(t), 20 * t])
+    return motion_from_local_rotations(skeleton, local, root, 1 / 200.0)
+
+
+def _summary(reports: list[dict]) -> str:
+    worst = {name: (max(r["targets"][name]["mean"] for r in reports),
+                    max(r["targets"][name]["p99"] for r in reports),
+                    max(r["targets"][name]["max"] for r in reports)) for name in NAMES}
+    return "  ".join(f"{n} {m:.4f}/{p:.3f}/{x:.2f}" for n, (m, p, x) in worst.items())
+
+
+def bench_ours(label: str, motions: list[tuple[str, Motion]]) -> None:
+    frames = seconds = 0.0
+    reports = []
+    for _, motion in motions:
+        _, report = ik.reconstruct(motion)
+        frames += motion.n_frames
+        seconds += report["seconds"]
+        reports.append(report)
+    print(f"{label}: {len(motions)} motions, {int(frames)} frames, "
+          f"{frames / seconds:,.0f} frames/s (batched LM)")
+    print(f"    worst-file mean/p99/max error per target: {_summary(reports)}")
+
+
+def _baseline(motion: Motion, n_frames: int) -> tuple[float, dict[str, np.ndarray]]:
+    """Per-frame scipy least_squares on the first ``n_frames`` frames: (fps, errors)."""
+    chain_map = detect_chain_map(motion.skeleton)
+    rotations = local_transforms(motion)[0]
+    try:
+        model = body_model(motion.skeleton, chain_map)
+    except ValueError:
+        model = body_model(motion.skeleton, chain_map,
+                           reference=rotations[standing_frame(motion.skeleton, chain_map,
+                                                              rotations)])
+    traj = extract_trajectories(motion, chain_map)
+    to_pelvis = np.swapaxes(traj.root_rotations, -1, -2) @ traj.frame_rotations
+    targets = {n: np.einsum("fij,fj->fi", to_pelvis, traj.targets[n])[:n_frames]
+               for n in ik.TARGET_ROLES}
+    solvers = ik.chain_solvers(model)
+    below = ik._descendants(model)
+    local = np.broadcast_to(model.neutral, (n_frames,) + model.neutral.shape).copy()
+    errors = {n: np.zeros(n_frames) for n in NAMES}
+    warm = [c.standing.copy() for c in solvers]
+    start = time.perf_counter()
+    for f in range(n_frames):
+        block = local[f:f + 1]
+        for c, chain in enumerate(solvers):
+            glob_r, glob_p = ik._pelvis_frame_fk(model, block, below)
+            for g, names in enumerate(chain.targets):
+                group = np.array([g])
+                base_r, base_p = glob_r[:, chain.bases[g]], glob_p[:, chain.bases[g]]
+                goal = np.stack([targets[ik._SPHERES.get(t, t)][f:f + 1] for t in names], 1)
+                fixed = block[:, chain.paths[g]]
+
+                def residual(theta, chain=chain, group=group, base_r=base_r, base_p=base_p,
+                             goal=goal, fixed=fixed):
+                    pos, _, _ = ik._chain_fk(chain, theta[None], group, base_r, base_p, fixed,
+                                             jacobian=False)
+                    return ik._residual(chain, pos, goal, chain.radius[group])[0][0]
+
+                x0 = np.clip(warm[c][g], chain.lower[g] + 1e-9, chain.upper[g] - 1e-9)
+                fit = least_squares(residual, x0, bounds=(chain.lower[g], chain.upper[g]),
+                                    method="trf", xtol=1e-10, ftol=1e-10)
+                warm[c][g] = fit.x
+                dev = ik.deviations_of(chain, fit.x[None], group)
+                for s, i in enumerate(ik._spec_paths(chain)):
+                    block[:, chain.paths[g, i]] = (chain.frames[g, i] @ dev[:, s]
+                                                   @ chain.axes_t[g, i])
+                pos, _, _ = ik._chain_fk(chain, fit.x[None], group, base_r, base_p,
+                                         block[:, chain.paths[g]], jacobian=False)
+                for t, name in enumerate(names):
+                    if name in errors:
+                        errors[name][f] = np.linalg.norm(pos[0, t] - goal[0, t])
+    return n_frames / (time.perf_counter() - start), errors
+
+
+def bench_baseline(label: str, motion: Motion, n_frames: int) -> None:
+    n_frames = min(n_frames, motion.n_frames)
+    fps, errors = _baseline(motion, n_frames)
+    head = Motion(skeleton=motion.skeleton, frame_time=motion.frame_time,
+                  values=motion.values[:n_frames])
+    _, ours = ik.reconstruct(head)
+    print(f"{label}, first {n_frames} frames: scipy least_squares per frame {fps:,.1f} "
+          f"frames/s; batched LM {ours['frames_per_second']:,.0f} frames/s "
+          f"({ours['frames_per_second'] / fps:,.0f}x)")
+    print("    scipy mean/p99/max: " + "  ".join(
+        f"{n} {e.mean():.4f}/{np.percentile(e, 99):.3f}/{e.max():.2f}" for n, e in errors.items()))
+    print(f"    ours  mean/p99/max: {_summary([ours])}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--baseline-frames", type=int, default=40, metavar="N",
+                        help="frames the scipy baseline solves (default: 40)")
+    args = parser.parse_args(argv)
+    with threadpool_limits(limits=1):
+        if BANDAI.is_dir():
+            files = sorted(BANDAI.glob("*.bvh"))
+            motions = [(p.name, read_bvh(p)) for p in files]
+            bench_ours("Bandai, 20 files (30 fps)", motions)
+            longest = max(motions, key=lambda item: item[1].n_frames)
+            bench_ours(f"Bandai, longest file {longest[0]}", [longest])
+            bench_baseline(f"Bandai {longest[0]}", longest[1], args.baseline_frames)
+        else:
+            print(f"{BANDAI} absent: demo actor only")
+        demo = _demo_motions()
+        bench_ours("demo actor (200 fps)", demo)
+        bench_baseline(demo[0][0], demo[0][1], args.baseline_frames)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,156 @@
+"""Tests for synthesis/chains.py: rotation algebra, anatomical frames, joint-limit data."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from synthesis.chains import (
+    CHAINS,
+    DOF_NAMES,
+    angles_from_deviation,
+    body_model,
+    deviation_from_angles,
+    deviations_from_local,
+    left_jacobian,
+    limit_report,
+    load_joint_limits,
+    local_from_deviations,
+    rotation_exp,
+    standing_frame,
+)
+from synthesis.demo.skeleton import demo_skeleton
+from synthesis.kinematics import local_transforms
+from synthesis.mapping import detect_chain_map
+
+
+@pytest.fixture
+def rng() -> np.random.Generator:
+    return np.random.default_rng(20180301)
+
+
+def test_rotation_exp_matches_scipy(rng):
+    vectors = rng.normal(size=(200, 3)) * 1.5
+    vectors[:3] = [[0, 0, 0], [1e-9, 0, 0], [0, np.pi - 1e-9, 0]]
+    np.testing.assert_allclose(rotation_exp(vectors),
+                               Rotation.from_rotvec(vectors).as_matrix(), atol=1e-12)
+
+
+def test_left_jacobian_is_the_derivative_of_the_exponential(rng):
+    for v in rng.normal(size=(20, 3)):
+        jac = left_jacobian(v)
+        for k in range(3):
+            h = np.zeros(3)
+            h[k] = 1e-6
+            # exp(v + h) exp(v)^T = exp(J h): its rotation vector is J h
+            delta = rotation_exp(v + h) @ rotation_exp(v).T
+            omega = Rotation.from_matrix(delta).as_rotvec() / 1e-6
+            np.testing.assert_allclose(omega, jac[:, k], atol=1e-5)
+
+
+def test_swing_twist_angles_round_trip(rng):
+    angles = np.column_stack([rng.uniform(-2.0, 2.0, 500), rng.uniform(-1.2, 1.2, 500),
+                              rng.uniform(-3.0, 3.0, 500)])
+    keep = np.hypot(angles[:, 0], angles[:, 1]) < np.pi - 1e-3
+    angles = angles[keep]
+    back = angles_from_deviation(deviation_from_angles(angles, DOF_NAMES))
+    np.testing.assert_allclose(back, angles, atol=1e-9)
+    # a hinge: only x, the others are zero
+    hinge = deviation_from_angles(angles[:, :1], ("x",))
+    np.testing.assert_allclose(hinge, Rotation.from_euler("x", angles[:, :1]).as_matrix(),
+                               atol=1e-12)
+
+
+def test_limits_file_is_valid_and_mirrored_for_the_right_side():
+    data = load_joint_limits()
+    assert {"spine", "neck", "clavicle", "shoulder", "elbow", "hip", "knee"} <= set(data["joints"])
+    skeleton = demo_skeleton()
+    model = body_model(skeleton, detect_chain_map(skeleton))
+    assert set(model.chains) == set(CHAINS)
+    by_role = {spec.role: spec for chain in model.chains.values() for spec in chain}
+    assert by_role["knee_l"].dofs == ("x",) and by_role["elbow_r"].dofs == ("x",)
+    for part in ("clavicle", "shoulder", "hip"):
+        left, right = by_role[f"{part}_l"], by_role[f"{part}_r"]
+        for k, dof in enumerate(left.dofs):
+            if dof == "x":
+                assert (right.lower[k], right.upper[k]) == (left.lower[k], left.upper[k])
+            else:
+                assert (right.lower[k], right.upper[k]) == (-left.upper[k], -left.lower[k])
+    # human-plausible: the knee and the elbow bend one way only, about 150 degrees
+    knee, elbow = np.degrees(by_role["knee_l"].upper[0]), np.degrees(by_role["elbow_l"].lower[0])
+    assert knee <= 10 and elbow >= -10
+    assert 140 <= -np.degrees(by_role["knee_l"].lower[0]) <= 160
+    assert 140 <= np.degrees(by_role["elbow_l"].upper[0]) <= 160
+
+
+def test_bad_limit_files_are_rejected_with_the_joint_named(tmp_path):
+    data = load_joint_limits()
+    data["joints"]["knee"]["dofs"]["x"] = [10, -10]
+    path = tmp_path / "limits.json"
+    path.write_text(json.dumps(data))
+    with pytest.raises(ValueError, match="knee"):
+        load_joint_limits(path)
+
+
+def test_demo_actor_neutral_posture_is_anatomical():
+    """On a T-pose rest skeleton the neutral posture is the T-pose itself, legs down."""
+    skeleton = demo_skeleton()
+    chain_map = detect_chain_map(skeleton)
+    model = body_model(skeleton, chain_map)
+    # neutral local rotations of the demo's T-pose rest are (nearly) the identity; the
+    # trunk bones of the rest pose lean a few degrees (offsets (0, 9, -1), (0, 10, 1.5))
+    for role, most in (("hip_l", 1), ("knee_r", 1), ("shoulder_l", 1), ("elbow_r", 1),
+                       ("spine0", 10), ("neck", 10)):
+        angle = Rotation.from_matrix(model.neutral[model.roles[role]]).magnitude()
+        assert np.degrees(angle) < most, role
+    rest = np.zeros((1, skeleton.n_joints, 3, 3)) + np.eye(3)
+    np.testing.assert_allclose(local_from_deviations(model, deviations_from_local(model, rest)),
+                               rest, atol=1e-12)
+
+
+def test_bandai_rest_pose_needs_a_reference_and_the_error_says_so(bandai_motion):
+    skeleton = bandai_motion.skeleton
+    chain_map = detect_chain_map(skeleton)
+    with pytest.raises(ValueError, match="not a standing posture"):
+        body_model(skeleton, chain_map)
+    rotations = local_transforms(bandai_motion)[0]
+    frame = standing_frame(skeleton, chain_map, rotations)
+    model = body_model(skeleton, chain_map, reference=rotations[frame])
+    np.testing.assert_allclose(local_from_deviations(model, deviations_from_local(model, rotations)),
+                               rotations, atol=1e-12)
+
+
+def test_every_bandai_recording_stays_inside_the_joint_limits(bandai_motions):
+    """The limits are wide enough for real actors: no frame of the 20 files is clamped.
+
+    A hinge (knee, elbow) bends in one plane; a recording's bend out of that plane is
+    rewritten exactly with the parent's twist, except for an almost straight joint
+    (bend under 3 degrees), whose small off-plane bend is reported and stays below 2.
+    """
+    for name, motion in bandai_motions.items():
+        skeleton = motion.skeleton
+        chain_map = detect_chain_map(skeleton)
+        rotations = local_transforms(motion)[0]
+        model = body_model(skeleton, chain_map,
+                           reference=rotations[standing_frame(skeleton, chain_map, rotations)])
+        for row in limit_report(model, rotations):
+            if row["dof"] == "off_plane":
+                assert max(abs(row["min_deg"]), abs(row["max_deg"])) < 2.0, (name, row)
+            else:
+                assert row["outside"] == 0.0, (name, row)
+
+
+def test_demo_actor_recordings_stay_inside_the_joint_limits():
+    from synthesis.demo_actor import generate_clip
+
+    skeleton = demo_skeleton()
+    model = body_model(skeleton, detect_chain_map(skeleton))
+    for action in ("walk", "wave", "bow", "pick"):
+        for emotion in ("happiness", "sadness", "stress"):
+            motion = generate_clip(action, emotion, rng=1, fps=50.0)
+            for row in limit_report(model, local_transforms(motion)[0]):
+                if row["dof"] != "off_plane":
+                    assert row["outside"] == 0.0, (action, emotion, row)
