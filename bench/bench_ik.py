@@ -37,6 +37,7 @@ sys.path.insert(0, str(ROOT))
 from synthesis import ik  # noqa: E402
 from synthesis.bvh import read_bvh  # noqa: E402
 from synthesis.chains import body_model, standing_frame  # noqa: E402
+from synthesis.ik import solver, sweep  # noqa: E402
 from synthesis.kinematics import local_transforms  # noqa: E402
 from synthesis.mapping import detect_chain_map  # noqa: E402
 from synthesis.skeleton import Motion  # noqa: E402
@@ -115,8 +116,8 @@ def _baseline(motion: Motion, n_frames: int) -> tuple[float, dict[str, np.ndarra
     to_pelvis = np.swapaxes(traj.root_rotations, -1, -2) @ traj.frame_rotations
     targets = {n: np.einsum("fij,fj->fi", to_pelvis, traj.targets[n])[:n_frames]
                for n in ik.TARGET_ROLES}
-    solvers = ik.chain_solvers(model)
-    below = ik._descendants(model)
+    solvers = solver.chain_solvers(model)
+    below = sweep._descendants(model)
     local = np.broadcast_to(model.neutral, (n_frames,) + model.neutral.shape).copy()
     errors = {n: np.zeros(n_frames) for n in NAMES}
     warm = [c.standing.copy() for c in solvers]
@@ -124,28 +125,28 @@ def _baseline(motion: Motion, n_frames: int) -> tuple[float, dict[str, np.ndarra
     for f in range(n_frames):
         block = local[f:f + 1]
         for c, chain in enumerate(solvers):
-            glob_r, glob_p = ik._pelvis_frame_fk(model, block, below)
+            glob_r, glob_p = sweep._pelvis_frame_fk(model, block, below)
             for g, names in enumerate(chain.targets):
                 group = np.array([g])
                 base_r, base_p = glob_r[:, chain.bases[g]], glob_p[:, chain.bases[g]]
-                goal = np.stack([targets[ik._SPHERES.get(t, t)][f:f + 1] for t in names], 1)
+                goal = np.stack([targets[solver._SPHERES.get(t, t)][f:f + 1] for t in names], 1)
                 fixed = block[:, chain.paths[g]]
 
                 def residual(theta, chain=chain, group=group, base_r=base_r, base_p=base_p,
                              goal=goal, fixed=fixed):
-                    pos, _, _ = ik._chain_fk(chain, theta[None], group, base_r, base_p, fixed,
+                    pos, _, _ = solver._chain_fk(chain, theta[None], group, base_r, base_p, fixed,
                                              jacobian=False)
-                    return ik._residual(chain, pos, goal, chain.radius[group])[0][0]
+                    return solver._residual(chain, pos, goal, chain.radius[group])[0][0]
 
                 x0 = np.clip(warm[c][g], chain.lower[g] + 1e-9, chain.upper[g] - 1e-9)
                 fit = least_squares(residual, x0, bounds=(chain.lower[g], chain.upper[g]),
                                     method="trf", xtol=1e-10, ftol=1e-10)
                 warm[c][g] = fit.x
-                dev = ik.deviations_of(chain, fit.x[None], group)
-                for s, i in enumerate(ik._spec_paths(chain)):
+                dev = solver.deviations_of(chain, fit.x[None], group)
+                for s, i in enumerate(sweep._spec_paths(chain)):
                     block[:, chain.paths[g, i]] = (chain.frames[g, i] @ dev[:, s]
                                                    @ chain.axes_t[g, i])
-                pos, _, _ = ik._chain_fk(chain, fit.x[None], group, base_r, base_p,
+                pos, _, _ = solver._chain_fk(chain, fit.x[None], group, base_r, base_p,
                                          block[:, chain.paths[g]], jacobian=False)
                 for t, name in enumerate(names):
                     if name in errors:

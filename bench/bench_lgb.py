@@ -94,9 +94,35 @@ def run(name: str, data: list, n_frames: int) -> None:
           f"brute force {totals['brute']:.2f} s (CPU time of this process, one thread)")
 
 
+def statistics(n_frames: int, lowpass_hz: float | None) -> None:
+    """Fidelity and novelty of the pipeline's output, per Bandai style and process."""
+    from synthesis.bvh import read_bvh
+    from synthesis.resample import emotion_trajectories, resample_trajectories
+
+    print(f"\nLGB statistics, Bandai, {n_frames} frames per style, seed 11, neighbours "
+          f"50-100, low-pass {lowpass_hz or 'off'} (KS: two-sample Kolmogorov-Smirnov; "
+          "W: Wasserstein / data std; novel: share of frames > tol from every observed "
+          "frame; run: longest copied run, frames)")
+    print(f"  {'style':<7} {'process':<11} {'KS mean':>7} {'KS max':>6} {'W max':>6} "
+          f"{'speed KS':>8} {'acc KS':>6} {'novel':>6} {'run':>4}")
+    for style in ("angry", "happy", "normal", "sad", "tired"):
+        inputs = emotion_trajectories([read_bvh(p) for p in
+                                       sorted(BANDAI.glob(f"*_{style}_*.bvh"))])
+        resampled = resample_trajectories(inputs, n_frames, rng=11, lowpass_hz=lowpass_hz)
+        for name, r in resampled.report(inputs).items():
+            print(f"  {style:<7} {name:<11} {np.mean(r['ks']):>7.2f} {max(r['ks']):>6.2f} "
+                  f"{max(r['wasserstein']):>6.2f} {r['speed_ks']:>8.2f} "
+                  f"{r['acceleration_ks']:>6.2f} {r['novel_share']:>6.2f} "
+                  f"{r['longest_copied_run']:>4}")
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=30_000)
+    parser.add_argument("--statistics", action="store_true",
+                        help="also print the LGB statistics on the Bandai data")
+    parser.add_argument("--lowpass", type=float, default=None, metavar="HZ",
+                        help="with --statistics: low-pass the output at HZ")
     args = parser.parse_args()
     if hasattr(os, "sched_setaffinity"):  # one core, as the target says
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
@@ -106,6 +132,8 @@ def main() -> int:
         else:
             print(f"\n{BANDAI} absent: synthetic data only")
         run("synthetic emotion (4 x 8 s at 200 fps)", synthetic_emotion(), args.frames)
+        if args.statistics and BANDAI.is_dir():
+            statistics(args.frames, args.lowpass)
     return 0
 
 

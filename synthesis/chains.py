@@ -625,7 +625,7 @@ def joint_angles(model: BodyModel, rotations: np.ndarray) -> dict[str, np.ndarra
                 # of the two exact forms (bend, turn) and (-bend, turn + pi), the one whose
                 # bend the hinge allows, else the one with the smaller turn (a bend about
                 # x then keeps its sign and the parent's twist)
-                lo, hi = spec.lower[0], spec.upper[0]
+                lo, hi = spec.lower[0] - 1e-6, spec.upper[0] + 1e-6
                 fits, fits_flipped = (bend >= lo) & (bend <= hi), (-bend >= lo) & (-bend <= hi)
                 flip = np.where(fits == fits_flipped, np.abs(turn) > np.pi / 2, fits_flipped)
                 bend = np.where(flip, -bend, bend)

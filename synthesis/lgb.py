@@ -25,10 +25,11 @@ Markov chain of order ``p`` over the states ``Y_t = (X_t, X_{t-1}, ..., X_{t-p+1
 4. **Draw a cell** with probability proportional to a local density kernel summed over the
    successors in it: successor ``i`` weighs ``K(|y - Y_i| / r)``, ``K`` Gaussian and ``r``
    the neighbourhood radius -- the local bootstrap kernel of Paparoditis & Politis (2002),
-   so successors of closer states count more. Cells with no successor have probability 0
-   and are never drawn (drawing a successor by weight and taking its cell is the same
-   distribution, and needs no enumeration of the ``3^D`` cells). Should every weight
-   underflow to zero, or the radius be 0 (duplicate states), all neighbours weigh the same.
+   so successors of closer states count more (the bandwidth is the radius, so weights lie
+   in ``[exp(-1/2), 1]`` and are never all zero; a radius of 0, when every neighbour
+   duplicates the current state, weighs them all the same). Cells with no successor have
+   probability 0 and are never drawn: drawing a successor by weight and taking its cell
+   gives the same distribution, without enumerating the ``3^D`` cells.
 5. **Next frame** = barycentre of the successors in the drawn cell; columns listed in
    ``observed_columns`` instead copy the drawn successor itself (the paper takes the root
    position of the lower-body process "from the observed sample"). The state shifts:

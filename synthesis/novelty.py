@@ -92,7 +92,8 @@ def ks_statistics(observed: np.ndarray, generated: np.ndarray) -> np.ndarray:
     ([0.0], [1.0])
     """
     observed, generated = _check_pair(observed, generated)
-    return np.atleast_1d(stats.ks_2samp(observed, generated, axis=0).statistic)
+    # Only the statistic is used: the asymptotic method skips the slow exact p-value.
+    return np.atleast_1d(stats.ks_2samp(observed, generated, axis=0, method="asymp").statistic)
 
 
 def wasserstein_relative(observed: np.ndarray, generated: np.ndarray) -> np.ndarray:

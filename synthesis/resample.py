@@ -12,11 +12,14 @@ Section 5 of Carreno-Medrano, Gibet & Marteau (2018), end to end:
    200 fps scaled to the frame rate (and shortened to fit the shortest input).
 3. **Four independent LGB processes** (section 5.2.1, :mod:`synthesis.lgb`),
    :data:`PROCESSES`: the head (3D, order 3), the right and left elbow-hand pairs (6D,
-   order 1), and the lower body (both feet and the pelvis target, 9D, order 1) whose
-   pelvis and root motion are taken from the observed sample drawn at each step (the
-   observation whose successor was picked), not averaged, so the root follows a real
-   recorded step. The root pose is rebuilt by integrating those samples' displacements and
-   yaw rates (:func:`integrate_root_motion`).
+   order 1), and the lower body (both feet and the pelvis, 6D + 3D, order 1) whose pelvis
+   and root motion are taken from the observed sample drawn at each step (the observation
+   whose successor was picked), not averaged, so the root follows a real recorded step.
+   The pelvis's 3D is its per-frame displacement in the heading frame with the height in
+   place of the vertical step: the trajectories' own ``pelvis`` target is the displacement
+   since the first frame, which grows without bound in a walk and cannot be a Markov
+   state. The root pose is rebuilt by integrating the drawn samples' displacements and
+   yaw changes (:func:`integrate_root_motion`).
 4. **Inverse kinematics** (:func:`synthesis.ik.solve_ik`) turns the new trajectories into a
    full-body motion on the first input's skeleton.
 

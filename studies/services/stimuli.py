@@ -153,3 +153,22 @@ def record_motion_path(record: MotionRecord) -> Path:
 
 def candidates_for(run: ResampleRun) -> list[Candidate]:
     return list(run.candidates.order_by("index"))
+
+
+def resume_generation(*, study: Study) -> int:
+    """Queue again what an interrupted embedded run left unfinished (no worker holds it)."""
+    from studies.models import ResampleRun
+    from studies.services.paper_studies import runs_after_resample
+    from studies.tasks import resample
+
+    if not settings.CELERY_TASK_ALWAYS_EAGER:
+        return 0
+    run_ids = {c.metadata["run"] for c in Clip.objects.filter(group__study=study, source=Clip.Source.RESAMPLED)}
+    for run in ResampleRun.objects.filter(pk__in=run_ids).exclude(status=ResampleRun.Status.DONE):
+        resample.delay(run.pk)
+    if run_ids:
+        runs_after_resample(study=study)
+    StimulusJob.objects.filter(clip__group__study=study, status=StimulusJob.Status.RUNNING).update(
+        status=StimulusJob.Status.QUEUED
+    )
+    return jobs_enqueue(study=study)

@@ -135,7 +135,7 @@ STYLES = ("angry", "happy", "normal", "sad", "tired")
 
 @pytest.fixture(scope="module")
 def bandai_lgb(bandai_dir):
-    """Per style: the input trajectories and 6,000 LGB frames (seeded)."""
+    """Per style: the input trajectories, 6,000 LGB frames (seeded), their report."""
     from synthesis.bvh import read_bvh
     from synthesis.resample import emotion_trajectories, resample_trajectories
 
@@ -143,14 +143,14 @@ def bandai_lgb(bandai_dir):
     for style in STYLES:
         files = sorted(bandai_dir.glob(f"dataset-1_*_{style}_001.bvh"))
         inputs = emotion_trajectories([read_bvh(p) for p in files])
-        out[style] = (inputs, resample_trajectories(inputs, 6000, rng=11))
+        resampled = resample_trajectories(inputs, 6000, rng=11)
+        out[style] = (inputs, resampled, resampled.report(inputs))
     return out
 
 
 @pytest.mark.parametrize("style", STYLES)
 def test_lgb_output_is_new_on_real_data(bandai_lgb, style: str) -> None:
-    inputs, resampled = bandai_lgb[style]
-    for name, report in resampled.report(inputs).items():
+    for name, report in bandai_lgb[style][2].items():
         # a third or more of the frames lie off every observed (or transition) frame by
         # more than a tenth of a typical frame-to-frame step ...
         assert report["novel_share"] > 0.3, name
@@ -161,16 +161,16 @@ def test_lgb_output_is_new_on_real_data(bandai_lgb, style: str) -> None:
 def test_lgb_output_keeps_the_statistics_of_its_emotion(bandai_lgb) -> None:
     from synthesis.resample import PROCESSES, trajectory_features
 
+    features = {style: np.concatenate([trajectory_features(t) for t in bandai_lgb[style][0]])
+                for style in STYLES}
+
     def position_ks(style: str, of: str) -> float:
         """Mean per-dimension KS of style's output against of's input, summed over
         the four processes."""
-        resampled = bandai_lgb[style][1]
-        total = 0.0
-        for process in PROCESSES:
-            observed = np.concatenate([trajectory_features(t)[:, process.columns]
-                                       for t in bandai_lgb[of][0]])
-            total += float(np.mean(ks_statistics(observed, resampled.results[process.name].frames)))
-        return total
+        results = bandai_lgb[style][1].results
+        return sum(float(np.mean(ks_statistics(features[of][:, p.columns],
+                                               results[p.name].frames)))
+                   for p in PROCESSES)
 
     for style in STYLES:
         own = position_ks(style, style)
@@ -182,8 +182,7 @@ def test_lgb_output_keeps_the_statistics_of_its_emotion(bandai_lgb) -> None:
         # Absolute distances stay bounded, though far from zero: an emotion here is 20 s of
         # four unlike actions, and the chain dwells on some of them longer than the data
         # does within 6,000 frames (figures in the lead's note).
-        inputs, resampled = bandai_lgb[style]
-        for name, report in resampled.report(inputs).items():
+        for name, report in bandai_lgb[style][2].items():
             assert report["speed_ks"] < 0.65, (style, name)
             assert max(report["wasserstein"]) < 2.0, (style, name)
 
@@ -191,9 +190,8 @@ def test_lgb_output_keeps_the_statistics_of_its_emotion(bandai_lgb) -> None:
 def test_lowpass_brings_the_acceleration_closer_to_the_data(bandai_lgb) -> None:
     from synthesis.resample import resample_trajectories
 
-    inputs, plain = bandai_lgb["happy"]
-    smooth = resample_trajectories(inputs, 6000, rng=11, lowpass_hz=6.0)
-    before, after = plain.report(inputs), smooth.report(inputs)
+    inputs, _, before = bandai_lgb["happy"]
+    after = resample_trajectories(inputs, 6000, rng=11, lowpass_hz=6.0).report(inputs)
     for name in before:
         # the LGB's cell-to-cell jumps are jitter: filtering them out brings the
         # acceleration distribution nearer the actor's, and keeps the output new

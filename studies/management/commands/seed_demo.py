@@ -19,7 +19,7 @@ from django.core.management.base import BaseCommand
 from studies.models import MotionDatabase, Study
 from studies.services.motion_db import motion_database_import_folder
 from studies.services.paper_studies import demo_study_build, study1_build, study2_build
-from studies.services.stimuli import media_path
+from studies.services.stimuli import media_path, resume_generation
 from studies.services.studies import study_launch, study_missing_clips
 
 DEMO_DB = "demo actor"
@@ -34,21 +34,26 @@ class Command(BaseCommand):
             "--base-url", default=os.environ.get("KINOPSIS_BASE_URL", "http://127.0.0.1:8000")
         )
         parser.add_argument("--no-paper", action="store_true", help="only the small demo study")
+        parser.add_argument("--paper-only", action="store_true",
+                            help="only the paper's two studies (resumes an interrupted build)")
         parser.add_argument(
             "--frames", type=int, default=30_000, help="length of study 2's re-sampled sequences (frames)"
         )
         parser.add_argument("--repetitions", type=int, default=3, help="takes per clip in the demo database")
 
-    def handle(self, *args, base_url: str, no_paper: bool, frames: int, repetitions: int, **options) -> None:
+    def handle(self, *args, base_url: str, no_paper: bool, paper_only: bool, frames: int, repetitions: int,
+               **options) -> None:
         password = self._experimenter()
         database = self._database(repetitions)
-        studies = [demo_study_build(database=database, target_per_group=20)]
+        studies = [] if paper_only else [demo_study_build(database=database, target_per_group=20)]
         if not no_paper:
             self.stdout.write("building the paper's studies (rendering clips; a minute or two)...")
             one = study1_build(database=database, target_per_group=20)
             two = study2_build(database=database, n_frames=frames, target_per_group=20)
             one.exclusive_with.add(two)
             studies += [one, two]
+        for study in studies:
+            resume_generation(study=study)
         self.stdout.write("")
         for study in studies:
             study.refresh_from_db()

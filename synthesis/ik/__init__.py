@@ -1,0 +1,295 @@
+"""Inverse kinematics: a full-body motion from end-effector, elbow and pelvis trajectories.
+
+Section 6 of Carreno-Medrano, Gibet & Marteau (2018) maps the representation back to a
+body with one IK controller per chain of Figure 3 (:mod:`synthesis.chains`). Here:
+
+- the **pelvis** (root) takes its position and orientation from the pelvis trajectory;
+- the **head-torso** chain (spine joints, neck) reaches the head target and, as *sphere*
+  targets, keeps each shoulder joint an upper arm's length from its elbow target (the
+  head alone leaves the chest's turn free, and a chest turned away would put the elbow
+  out of the clavicle's short reach); the **arms** (clavicle, shoulder, elbow) then reach
+  their hand target and, with half the weight, their elbow target from the chest the
+  torso left; the **legs** (hip, knee) reach the foot (ankle) target. Joints outside the
+  chains keep their neutral posture (or that of ``initial``).
+- every controller solves a batch of postures by damped least squares on the joints'
+  swing-twist angles with analytic Jacobians (the angular velocity of a swing ``s`` is
+  ``F J_l(s) ds``, ``J_l`` the SO(3) left Jacobian; of a twist, the bone axis), adaptive
+  Levenberg damping (a step is kept only if it does not raise the residual), and a
+  posture prior projected onto the null space of the targets (Liegeois 1977), which
+  settles the redundant angles (knee swivel, how the spine shares a bend, the clavicles)
+  without disturbing the targets. Each step is projected onto the joint-limit box (and
+  swings are capped below a half turn), so the output never leaves the limits; angles at
+  a limit that the targets push outwards are frozen for that step.
+- **Warm start, vectorised across frames** (:func:`solve_in_pelvis_frame`): the recording
+  is cut into segments solved side by side, frame ``k`` of every segment in one batch,
+  each posture warm-started from the solution of the frame before it, whose angles the
+  prior then pulls towards (least joint velocity); a segment's first frame starts from a
+  standing guess. A last pass re-solves, in time order and warm-started, any frame a
+  chain missed (a wrong branch found from the standing guess).
+
+Written by hand: scipy's ``least_squares`` solves one small problem per call, a hundred
+times slower here (``bench/bench_ik.py`` measures both), and no maintained numpy/scipy
+IK library handles BVH skeletons with joint limits.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from synthesis.chains import DOF_NAMES, BodyModel, body_model, joint_angles, standing_frame
+from synthesis.ik.solver import (
+    TARGET_ROLES,
+    TARGET_WEIGHTS,
+    ChainSolver,
+    chain_solvers,
+    deviations_of,
+    solve_postures,
+)
+from synthesis.ik.sweep import PostureSolution, solve_in_pelvis_frame
+from synthesis.kinematics import forward_kinematics, local_transforms, motion_from_local_rotations
+from synthesis.mapping import ChainMap, detect_chain_map
+from synthesis.skeleton import Motion, Skeleton
+from synthesis.trajectories import Trajectories, extract_trajectories
+
+__all__ = ["TARGET_ROLES", "TARGET_WEIGHTS", "ChainSolver", "IKResult", "PostureSolution",
+           "chain_solvers", "deviations_of", "reconstruct", "reconstruction_report", "solve_ik",
+           "solve_in_pelvis_frame", "solve_postures"]
+
+
+# --------------------------------------------------------------------------- public API
+@dataclass(frozen=True, eq=False)
+class IKResult:
+    """A full-body motion solved from trajectories.
+
+    Parameters
+    ----------
+    motion : Motion
+        On the input skeleton, writable as BVH.
+    errors : dict of str to array of shape (F,), file unit
+        Per frame, the distance of each target (``head``, ``hand_*``, ``elbow_*``,
+        ``foot_*``) from its goal.
+    iterations : int array of shape (F,)
+        LM iterations per frame, summed over the chains.
+    angles : dict of str to array of shape (F, n), radians
+        Each chain's swing-twist angles, inside the joint limits.
+    model : BodyModel
+        Frames, neutral posture and limits used.
+    seconds : float
+        Wall time of the solve.
+    """
+
+    motion: Motion
+    errors: dict[str, np.ndarray]
+    iterations: np.ndarray
+    angles: dict[str, np.ndarray]
+    model: BodyModel
+    seconds: float
+
+    @property
+    def frames_per_second(self) -> float:
+        return self.motion.n_frames / max(self.seconds, 1e-12)
+
+
+def _check_solver_options(segment: int | None, max_iter: int, first_iter: int,
+                          tol: float | None, prior: float) -> None:
+    if segment is not None and (not isinstance(segment, int | np.integer) or segment < 1):
+        raise ValueError(f"`segment` must be a positive integer or None, got {segment!r}")
+    for name, value in (("max_iter", max_iter), ("first_iter", first_iter)):
+        if not isinstance(value, int | np.integer) or value < 1:
+            raise ValueError(f"`{name}` must be a positive integer, got {value!r}")
+    if tol is not None and not (np.isfinite(tol) and tol > 0):
+        raise ValueError(f"`tol` must be a positive number or None, got {tol!r}")
+    if not (np.isfinite(prior) and 0 <= prior <= 1):
+        raise ValueError(f"`prior` must be in [0, 1], got {prior!r}")
+
+
+def _leg_length(model: BodyModel) -> float:
+    offsets = model.skeleton.offsets
+    return float(sum(np.linalg.norm(offsets[model.roles[r]]) for r in ("knee_l", "ankle_l")))
+
+
+def _place_pelvis(model: BodyModel, local: np.ndarray, positions: np.ndarray,
+                  rotations: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+    """Set the pelvis's local rotation in ``local`` (in place) so its world frame is
+    ``rotations`` (F, 3, 3) at ``positions`` (F, 3); return the root positions and the
+    translations for :func:`motion_from_local_rotations`."""
+    skeleton, pelvis = model.skeleton, model.pelvis
+    chain = [pelvis]
+    while skeleton.parents[chain[-1]] >= 0:
+        chain.append(int(skeleton.parents[chain[-1]]))
+    above = chain[1:][::-1]  # the pelvis's ancestors, root first: kept at rest
+    rest = np.zeros(3)
+    parent_rot = np.eye(3)
+    for j in above:
+        rest = rest + parent_rot @ skeleton.offsets[j]
+        parent_rot = parent_rot @ local[0, j]
+    n_frames = len(positions)
+    local[:, pelvis] = parent_rot.T @ rotations
+    if pelvis == 0:
+        return positions, None
+    translations = np.broadcast_to(skeleton.offsets, (n_frames,) + skeleton.offsets.shape).copy()
+    root = np.broadcast_to(skeleton.offsets[0], (n_frames, 3)).copy()
+    if any(c.endswith("position") for c in skeleton.channels[pelvis]):
+        translations[:, pelvis] = (positions - rest) @ parent_rot
+    else:  # move the whole skeleton by its root instead
+        root = root + positions - (rest + parent_rot @ skeleton.offsets[pelvis])
+    return root, translations
+
+
+def solve_ik(trajectories: Trajectories, skeleton: Skeleton, chain_map: ChainMap | None = None,
+             *, limits: dict | str | None = None, reference: np.ndarray | None = None,
+             initial: np.ndarray | None = None, segment: int | None = None,
+             max_iter: int = 30, first_iter: int = 100, tol: float | None = None,
+             prior: float = 0.5) -> IKResult:
+    """Full-body motion from target trajectories, one IK controller per chain.
+
+    Parameters
+    ----------
+    trajectories : Trajectories
+        Head, hand, elbow and foot targets and the pelvis's world position and
+        orientation (:func:`synthesis.trajectories.extract_trajectories`, or generated).
+    skeleton : Skeleton
+        The body to animate; its rest offsets fix the bone lengths.
+    chain_map : ChainMap, optional
+        Detected from the joint names if None.
+    limits : dict or path, optional
+        Joint degrees of freedom and limits (default: the packaged data file).
+    reference : array of shape (J, 3, 3), optional
+        Local rotations of a standing posture that fixes the twist zeros
+        (:func:`synthesis.chains.body_model`); needed when the rest pose is not standing.
+    initial : array of shape (J, 3, 3), optional
+        Local rotations of a starting posture: its joints outside the chains are kept in
+        every frame (default: the neutral posture) and its chain angles, clipped to the
+        limits, start each segment instead of the standing guess.
+    segment : int, optional
+        Frames per warm-started run (:func:`solve_in_pelvis_frame`); default
+        ``clip(F // 64, 2, 16)``, so each batched solve holds at least ~64 postures.
+    max_iter, first_iter : int
+        LM iterations at most per warm-started posture and per segment start.
+    tol : float, optional, file unit
+        Target distance at which a posture is done; default 1e-4 leg lengths.
+    prior : float
+        Gain of the standing-posture prior in the null space of the targets (0 to 1).
+
+    Returns
+    -------
+    IKResult
+    """
+    if not isinstance(trajectories, Trajectories):
+        raise TypeError(f"`trajectories` must be Trajectories, got {type(trajectories).__name__}")
+    _check_solver_options(segment, max_iter, first_iter, tol, prior)
+    chain_map = detect_chain_map(skeleton) if chain_map is None else chain_map
+    model = body_model(skeleton, chain_map, limits=limits, reference=reference)
+    n_frames = trajectories.n_frames
+    if initial is not None:
+        initial = np.asarray(initial, dtype=np.float64)
+        if initial.shape != (skeleton.n_joints, 3, 3):
+            raise ValueError(f"`initial` must have shape ({skeleton.n_joints}, 3, 3), "
+                             f"got {initial.shape}")
+    fixed = model.neutral.copy() if initial is None else initial.copy()
+    start = time.perf_counter()
+    root_r = np.asarray(trajectories.root_rotations, dtype=np.float64)
+    frame_r = np.asarray(trajectories.frame_rotations, dtype=np.float64)
+    to_pelvis = np.swapaxes(root_r, -1, -2) @ frame_r  # pelvis <- target frame
+    targets = {name: np.einsum("fij,fj->fi", to_pelvis, trajectories.targets[name])
+               for name in TARGET_ROLES}
+    if segment is None:
+        segment = int(np.clip(n_frames // 64, 2, 16))
+    solution = solve_in_pelvis_frame(
+        model, targets, fixed=fixed, segment=segment, max_iter=max_iter,
+        first_iter=first_iter, tol=1e-4 * _leg_length(model) if tol is None else tol,
+        prior=prior, repair=5e-3 * _leg_length(model),
+        initial=None if initial is None else _chain_angles(model, initial))
+    local = solution.local
+    root, translations = _place_pelvis(model, local, trajectories.root_positions, root_r)
+    motion = motion_from_local_rotations(skeleton, local, root, trajectories.frame_time,
+                                         translations=translations)
+    seconds = time.perf_counter() - start
+    return IKResult(motion=motion, errors=solution.errors, iterations=solution.iterations,
+                    angles=solution.angles, model=model, seconds=seconds)
+
+
+def _chain_angles(model: BodyModel, rotations: np.ndarray) -> dict[str, np.ndarray]:
+    """Angles (n,) of each chain in a posture (J, 3, 3), in the solvers' layout."""
+    angles = joint_angles(model, rotations[None])
+    out = {}
+    for name, specs in model.chains.items():
+        out[name] = np.concatenate([angles[s.role][0, [DOF_NAMES.index(d) for d in s.dofs]]
+                                    for s in specs])
+    return out
+
+
+def _summary(errors: np.ndarray) -> dict[str, float]:
+    return {"mean": float(np.mean(errors)), "p99": float(np.percentile(errors, 99)),
+            "max": float(np.max(errors))}
+
+
+def reconstruction_report(original: Motion, reconstructed: Motion,
+                          chain_map: ChainMap) -> dict:
+    """Joint-position errors of a reconstruction against the original motion.
+
+    Parameters
+    ----------
+    original, reconstructed : Motion
+        Same skeleton and frame count.
+    chain_map : ChainMap
+
+    Returns
+    -------
+    dict
+        ``targets``: ``{name: {mean, p99, max}}`` world distance in the file unit for
+        ``pelvis`` and every IK target; ``joints``: the same for every joint by name.
+    """
+    if original.n_frames != reconstructed.n_frames:
+        raise ValueError("`original` and `reconstructed` differ in frame count")
+    a, b = forward_kinematics(original), forward_kinematics(reconstructed)
+    dist = np.linalg.norm(a - b, axis=-1)
+    targets = {"pelvis": _summary(dist[:, chain_map["pelvis"]])}
+    targets.update({name: _summary(dist[:, chain_map[role]])
+                    for name, role in TARGET_ROLES.items()})
+    joints = {name: _summary(dist[:, j]) for j, name in enumerate(original.skeleton.names)}
+    return {"targets": targets, "joints": joints}
+
+
+def reconstruct(motion: Motion, *, chain_map: ChainMap | None = None,
+                limits: dict | str | None = None, **options) -> tuple[Motion, dict]:
+    """IK reconstruction of a motion from its own trajectories, with the error report.
+
+    The twist zeros come from the motion's most upright frame
+    (:func:`synthesis.chains.standing_frame`) when the rest pose is not standing.
+
+    Parameters
+    ----------
+    motion : Motion
+    chain_map : ChainMap, optional
+    limits : dict or path, optional
+    **options
+        Passed to :func:`solve_ik` (``segment``, ``max_iter``, ``tol``, ...).
+
+    Returns
+    -------
+    motion : Motion
+        The reconstruction, same skeleton.
+    report : dict
+        :func:`reconstruction_report` plus ``n_frames``, ``frames_per_second`` (of the
+        IK solve), ``seconds``, ``iterations_mean``, ``segment_starts_cold``.
+    """
+    if not isinstance(motion, Motion):
+        raise TypeError(f"`motion` must be a Motion, got {type(motion).__name__}")
+    chain_map = detect_chain_map(motion.skeleton) if chain_map is None else chain_map
+    trajectories = extract_trajectories(motion, chain_map)
+    rotations = local_transforms(motion)[0]
+    try:
+        body_model(motion.skeleton, chain_map, limits=limits)
+        reference = None
+    except ValueError:  # a rest pose that is not standing: use the recording's own
+        reference = rotations[standing_frame(motion.skeleton, chain_map, rotations)]
+    result = solve_ik(trajectories, motion.skeleton, chain_map, limits=limits,
+                      reference=reference, **options)
+    report = reconstruction_report(motion, result.motion, chain_map)
+    report.update(n_frames=motion.n_frames, frames_per_second=result.frames_per_second,
+                  seconds=result.seconds, iterations_mean=float(result.iterations.mean()))
+    return result.motion, report

@@ -1,0 +1,497 @@
+"""The per-chain batched solver of :mod:`synthesis.ik`: chain kinematics and damped
+least squares with a null-space posture prior, inside the joint limits.
+
+See the package docstring of :mod:`synthesis.ik` for the method.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from synthesis.chains import (
+    DOF_NAMES,
+    BodyModel,
+    JointSpec,
+    exp_and_left_jacobian,
+    rotation_exp,
+)
+
+__all__ = ["TARGET_ROLES", "TARGET_WEIGHTS", "ChainSolver", "chain_solvers", "deviations_of",
+           "solve_postures"]
+
+# Targets of each chain and their weights: the hand is the arm's primary task, the elbow
+# a secondary one (both are reached exactly when they are consistent, as in a recording).
+TARGET_WEIGHTS = {
+    "torso": {"head": 1.0, "shoulder_l": 0.3, "shoulder_r": 0.3},
+    "leg_l": {"foot_l": 1.0},
+    "leg_r": {"foot_r": 1.0},
+    "arm_l": {"hand_l": 1.0, "elbow_l": 0.5},
+    "arm_r": {"hand_r": 1.0, "elbow_r": 0.5},
+}
+# The role whose joint position each target is.
+TARGET_ROLES = {"head": "head", "hand_l": "hand_l", "hand_r": "hand_r", "elbow_l": "elbow_l",
+                "elbow_r": "elbow_r", "foot_l": "ankle_l", "foot_r": "ankle_r"}
+# The torso also carries each shoulder joint to an upper arm's length from its elbow
+# target: the head alone leaves the chest's turn free, and a chest turned away puts the
+# elbow out of the clavicle's short reach. Such a *sphere* target is met anywhere on the
+# sphere of that radius around the given centre target.
+_SPHERES = {"shoulder_l": "elbow_l", "shoulder_r": "elbow_r"}
+# Floor of the Levenberg damping, relative to the squared chain length: directions that
+# move a target by less than ~1 % of the chain length per radian (the upper arm's twist
+# when the elbow is straight) count as free, so the posture prior, not noise, sets them.
+_MIN_DAMPING = 1e-4
+# Dead zone of a sphere target, as a fraction of its radius: misses the clavicle can
+# absorb do not pull the torso.
+_SPHERE_SLACK = 0.02
+# A warm-started posture's prior pulls it towards its predecessor (least joint velocity)
+# and by this share towards standing, so it cannot drift far from a natural posture.
+_STANDING_SHARE = 0.1
+_STEP_TOL = 1e-2  # radians: a posture is settled when no angle moves more
+_MAX_SWING = np.radians(170.0)  # longest swing of a joint, whatever its box allows
+_JOINT_ROLES = {**TARGET_ROLES, "shoulder_l": "shoulder_l", "shoulder_r": "shoulder_r"}
+# Starting angles of the first frame (degrees, left side): standing with the arms down,
+# knees and elbows slightly bent so the first steps bend them the right way.
+_STANDING_GUESS = {"shoulder": {"z": -75.0}, "elbow": {"x": 15.0}, "knee": {"x": -10.0},
+                   "hip": {"x": 5.0}}
+# Which angles the posture prior pulls back to neutral (weight 1), in the null space of
+# the targets: the torso's share of a bend, the clavicles (the arm's redundancy is how
+# clavicle and shoulder share the reach) and the thigh's twist (the knee's swivel). The
+# shoulders, elbows, knees and the thigh's swing are fixed by the targets.
+# Kinds absent from the table have all their angles pulled.
+_PRIOR_PULLED = {"shoulder": ("twist",), "elbow": (), "knee": (), "hip": ("twist",)}
+
+
+@dataclass(frozen=True, eq=False)
+class ChainSolver:
+    """The kinematics of one chain, or of the two sides of a limb solved as one batch.
+
+    All per-joint constants carry a leading *group* axis ``G`` (1, or 2 for a left and a
+    right limb of the same topology), so a batch mixes postures of both sides.
+
+    Parameters
+    ----------
+    names : tuple of str, length G
+        Chain names (``torso``; ``arm_l, arm_r``; ``leg_l, leg_r``).
+    specs : tuple of tuple of JointSpec, (G, S)
+        Controlled joints, root to tip.
+    bases : int array of shape (G,)
+        Skeleton joint whose global frame carries each chain.
+    paths : int array of shape (G, P)
+        Skeleton joints from the base's child to the targets, parents first.
+    path_parent : int array of shape (P,)
+        Position in the path of each joint's parent, ``-1`` for the base.
+    path_spec : int array of shape (P,)
+        Position in ``specs`` of each path joint, ``-1`` for a joint the chain does not move.
+    targets : tuple of tuple of str, (G, T)
+        Target names; ``target_path`` (T,) their positions in the path, ``weights`` (T,).
+    dof_axes : tuple of tuple of int, length S
+        For each controlled joint, the index of each angle in ``(x, z, twist)``.
+    slices : tuple of slice, length S
+        Columns of each controlled joint in the angle vector (length ``n``).
+    pulled : array of shape (G, n)
+        1.0 for the angles the posture prior pulls (:data:`_PRIOR_PULLED`).
+    radius : array of shape (G, T), file unit
+        Radius of each sphere target (:data:`_SPHERES`), 0 for a point target.
+    lower, upper, standing : arrays of shape (G, n), radians
+        Limits, and the standing posture that starts the first frame and that the
+        posture prior pulls towards.
+    frames, axes_t, offsets : arrays (G, P, 3, 3), (G, P, 3, 3), (G, P, 3)
+        ``N_j A_j``, ``A_j^T`` and the rest offset of each path joint.
+    moves : array of shape (S, T)
+        1.0 where a controlled joint moves a target.
+    """
+
+    names: tuple[str, ...]
+    specs: tuple[tuple[JointSpec, ...], ...]
+    bases: np.ndarray
+    paths: np.ndarray
+    path_parent: np.ndarray
+    path_spec: np.ndarray
+    targets: tuple[tuple[str, ...], ...]
+    target_path: np.ndarray
+    weights: np.ndarray
+    radius: np.ndarray
+    dof_axes: tuple[tuple[int, ...], ...]
+    slices: tuple[slice, ...]
+    lower: np.ndarray
+    upper: np.ndarray
+    standing: np.ndarray
+    pulled: np.ndarray
+    frames: np.ndarray
+    axes_t: np.ndarray
+    offsets: np.ndarray
+    moves: np.ndarray
+
+    @property
+    def n(self) -> int:
+        return int(self.lower.shape[1])
+
+
+def _prior_weights(specs: tuple[JointSpec, ...]) -> np.ndarray:
+    """1.0 for each angle the posture prior pulls, 0.0 for the others, shape (n,)."""
+    return np.array([1.0 if dof in _PRIOR_PULLED.get(spec.kind, spec.dofs) else 0.0
+                     for spec in specs for dof in spec.dofs])
+
+
+def _standing(specs: tuple[JointSpec, ...], lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    theta = []
+    for spec in specs:
+        guess = _STANDING_GUESS.get(spec.kind, {})
+        for dof in spec.dofs:
+            value = np.radians(guess.get(dof, 0.0))
+            theta.append(-value if spec.role.endswith("_r") and dof != "x" else value)
+    return np.clip(np.array(theta), lower, upper)
+
+
+def _single_solver(model: BodyModel, name: str) -> dict:
+    """The fields of a one-chain :class:`ChainSolver`, per-joint arrays without group axis."""
+    skeleton = model.skeleton
+    specs = model.chains[name]
+    target_joints = [model.roles[_JOINT_ROLES[t]] for t in TARGET_WEIGHTS[name]]
+    base = int(skeleton.parents[specs[0].joint])
+    members: set[int] = set()
+    for t in target_joints:
+        j = t
+        while j != base:
+            if j < 0:
+                raise ValueError(f"target joint {skeleton.names[t]!r} is not below chain {name!r}")
+            members.add(j)
+            j = int(skeleton.parents[j])
+    path = tuple(sorted(members))  # parents precede children in a skeleton
+    pos = {j: i for i, j in enumerate(path)}
+    spec_pos = {spec.joint: i for i, spec in enumerate(specs)}
+    path_parent = np.array([pos.get(int(skeleton.parents[j]), -1) for j in path])
+    target_path = np.array([pos[t] for t in target_joints])
+    sizes = np.array([len(spec.dofs) for spec in specs])
+    starts = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
+    lower = np.concatenate([sp.lower for sp in specs])
+    upper = np.concatenate([sp.upper for sp in specs])
+    return dict(
+        specs=specs, base=base, path=np.array(path), path_parent=path_parent,
+        path_spec=np.array([spec_pos.get(j, -1) for j in path]),
+        targets=tuple(TARGET_WEIGHTS[name]), target_path=target_path,
+        weights=np.array(list(TARGET_WEIGHTS[name].values())),
+        radius=np.array([_sphere_radius(model, t) for t in TARGET_WEIGHTS[name]]),
+        dof_axes=tuple(tuple(DOF_NAMES.index(d) for d in sp.dofs) for sp in specs),
+        slices=tuple(slice(int(a), int(b)) for a, b in zip(starts[:-1], starts[1:], strict=True)),
+        lower=lower, upper=upper, standing=_standing(specs, lower, upper),
+        pulled=_prior_weights(specs),
+        frames=model.neutral[list(path)] @ model.axes[list(path)],
+        axes_t=np.swapaxes(model.axes[list(path)], -1, -2),
+        offsets=model.skeleton.offsets[list(path)],
+        moves=np.array([_moves(path, path_parent, target_path, sp.joint) for sp in specs]),
+    )
+
+
+def _sphere_radius(model: BodyModel, target: str) -> float:
+    """Upper-arm length for a sphere target (rest distance shoulder to elbow), else 0."""
+    if target not in _SPHERES:
+        return 0.0
+    skeleton = model.skeleton
+    joint, end = model.roles[_JOINT_ROLES[target]], model.roles[_JOINT_ROLES[_SPHERES[target]]]
+    length = np.zeros(3)
+    while end != joint:
+        length, end = length + skeleton.offsets[end], int(skeleton.parents[end])
+    return float(np.linalg.norm(length))
+
+
+def _group(parts: list[tuple[str, dict]]) -> ChainSolver:
+    first = parts[0][1]
+    for _, other in parts[1:]:
+        same = (len(other["path"]) == len(first["path"])
+                and np.array_equal(other["path_parent"], first["path_parent"])
+                and np.array_equal(other["path_spec"], first["path_spec"])
+                and np.array_equal(other["target_path"], first["target_path"])
+                and other["dof_axes"] == first["dof_axes"])
+        if not same:
+            raise ValueError("the two sides differ in topology")
+    stack = {key: np.stack([p[key] for _, p in parts])
+             for key in ("lower", "upper", "standing", "pulled", "frames", "axes_t", "offsets",
+                         "radius")}
+    return ChainSolver(
+        names=tuple(name for name, _ in parts), specs=tuple(p["specs"] for _, p in parts),
+        bases=np.array([p["base"] for _, p in parts]), paths=np.stack([p["path"] for _, p in parts]),
+        path_parent=first["path_parent"], path_spec=first["path_spec"],
+        targets=tuple(p["targets"] for _, p in parts), target_path=first["target_path"],
+        weights=first["weights"], dof_axes=first["dof_axes"], slices=first["slices"],
+        moves=first["moves"], **stack)
+
+
+def chain_solvers(model: BodyModel) -> list[ChainSolver]:
+    """The chains of ``model`` as solvers, in solving order (the torso before the arms).
+
+    The left and right arm (and leg) share one solver when their topology matches, so
+    both sides go through the same batched algebra.
+    """
+    singles = {name: _single_solver(model, name) for name in TARGET_WEIGHTS}
+    solvers = [_group([("torso", singles["torso"])])]
+    for limb in ("arm", "leg"):
+        pair = [(f"{limb}_l", singles[f"{limb}_l"]), (f"{limb}_r", singles[f"{limb}_r"])]
+        try:
+            solvers.append(_group(pair))
+        except ValueError:
+            solvers.extend(_group([part]) for part in pair)
+    return solvers
+
+
+def _moves(path: tuple[int, ...], parents: np.ndarray, target_path: np.ndarray,
+           joint: int) -> np.ndarray:
+    """1.0 for each target that ``joint`` moves (a proper ancestor of it on the path)."""
+    out = np.zeros(len(target_path))
+    for t, tp in enumerate(target_path):
+        k = int(parents[tp])
+        while k >= 0:
+            if path[k] == joint:
+                out[t] = 1.0
+                break
+            k = int(parents[k])
+    return out
+
+
+# --------------------------------------------------------------------------- kinematics
+def _rot_y(t: np.ndarray) -> np.ndarray:
+    c, s = np.cos(t), np.sin(t)
+    out = np.zeros(t.shape + (3, 3))
+    out[..., 0, 0], out[..., 0, 2], out[..., 1, 1], out[..., 2, 0], out[..., 2, 2] = c, s, 1, -s, c
+    return out
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``np.cross`` over the last axis without its axis bookkeeping (it dominates here)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
+def _chain_fk(chain: ChainSolver, theta: np.ndarray, group: np.ndarray, base_r: np.ndarray,
+              base_p: np.ndarray, fixed: np.ndarray, *, jacobian: bool):
+    """Target positions (B, T, 3) of a batch of chain postures, and their Jacobian.
+
+    theta (B, n) angles, group (B,) index into the chain's groups, base_r (B, 3, 3) and
+    base_p (B, 3) the base frame, fixed (B, P, 3, 3) local rotations of the path joints the
+    chain does not move. The Jacobian has shape (B, T, 3, n); the deviations
+    (B, S, 3, 3) come third.
+    """
+    b = len(theta)
+    frames, axes_t, offsets = chain.frames[group], chain.axes_t[group], chain.offsets[group]
+    rot = [None] * len(chain.path_parent)
+    pos = [None] * len(chain.path_parent)
+    saved = []
+    devs = np.empty((b, len(chain.slices), 3, 3))
+    for i, k in enumerate(chain.path_parent):
+        parent_r = base_r if k < 0 else rot[k]
+        parent_p = base_p if k < 0 else pos[k]
+        pos[i] = parent_p + np.einsum("bij,bj->bi", parent_r, offsets[:, i])
+        s = chain.path_spec[i]
+        if s < 0:
+            rot[i] = parent_r @ fixed[:, i]
+            continue
+        full = np.zeros((b, 3))
+        full[:, list(chain.dof_axes[s])] = theta[:, chain.slices[s]]
+        swing_vec = np.zeros((b, 3))  # (x, 0, z)
+        swing_vec[:, 0], swing_vec[:, 2] = full[:, 0], full[:, 1]
+        if jacobian:
+            swing, jl = exp_and_left_jacobian(swing_vec)
+        else:
+            swing, jl = rotation_exp(swing_vec), None
+        dev = swing @ _rot_y(full[:, 2]) if 2 in chain.dof_axes[s] else swing
+        frame = parent_r @ frames[:, i]
+        rot[i] = frame @ dev @ axes_t[:, i]
+        devs[:, s] = dev
+        saved.append((s, i, frame, swing, jl))
+    target_pos = np.stack([pos[t] for t in chain.target_path], axis=1)
+    if not jacobian:
+        return target_pos, None, devs
+    jac = np.zeros((b, len(chain.target_path), 3, chain.n))
+    for s, i, frame, swing, jl in saved:
+        axes = chain.dof_axes[s]
+        omegas = []
+        if 0 in axes or 1 in axes:
+            jl = frame @ jl
+            omegas += [jl[:, :, 0 if a == 0 else 2] for a in axes if a != 2]
+        if 2 in axes:
+            omegas.append((frame @ swing)[:, :, 1])
+        lever = (target_pos - pos[i][:, None, :]) * chain.moves[s][None, :, None]
+        for c, omega in enumerate(omegas):
+            jac[:, :, :, chain.slices[s].start + c] = _cross(omega[:, None, :], lever)
+    return target_pos, jac, devs
+
+
+# --------------------------------------------------------------------------- solver
+def _residual(chain: ChainSolver, target_pos: np.ndarray, goal: np.ndarray,
+              radius: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+    """Weighted residual (B, 3 T) of target positions (B, T, 3), and for sphere targets
+    the projector ``u u^T`` (B, T, 3, 3) onto their radial direction (None if none).
+
+    A sphere target (``radius > 0``, ``goal`` its centre) has the residual
+    ``(radius - |p - c|) u``, ``u = (p - c) / |p - c|``: the scalar distance error along
+    the one direction in which it counts.
+    """
+    diff = goal - target_pos
+    proj = None
+    if np.any(radius > 0):
+        sphere = np.any(radius > 0, axis=0)
+        away = -diff[:, sphere]
+        norm = np.linalg.norm(away, axis=-1, keepdims=True)
+        unit = away / np.maximum(norm, 1e-12)
+        short = radius[:, sphere, None] - norm
+        # a dead zone: the clavicle (solved after the torso) absorbs small misses
+        slack = _SPHERE_SLACK * radius[:, sphere, None]
+        outside = np.abs(short) > slack
+        short = np.where(outside, short - np.sign(short) * slack, 0.0)
+        diff = diff.copy()
+        diff[:, sphere] = short * unit
+        proj = unit[..., :, None] * unit[..., None, :] * outside[..., None]
+    return (diff * chain.weights[None, :, None]).reshape(len(goal), -1), proj
+
+
+def _weighted_jacobian(chain: ChainSolver, jac: np.ndarray, proj: np.ndarray | None,
+                       radius: np.ndarray) -> np.ndarray:
+    """Jacobian (B, T, 3, n) projected for sphere targets and weighted, as (B, 3 T, n)."""
+    if proj is not None:
+        sphere = np.any(radius > 0, axis=0)
+        jac = jac.copy()
+        jac[:, sphere] = proj @ jac[:, sphere]
+    jac = jac * chain.weights[None, :, None, None]
+    return jac.reshape(len(jac), -1, chain.n)
+
+
+def solve_postures(chain: ChainSolver, theta0: np.ndarray, group: np.ndarray,
+                   base_r: np.ndarray, base_p: np.ndarray, goal: np.ndarray,
+                   fixed: np.ndarray, *, max_iter: int, tol: float, prior: float,
+                   damping: float, toward: np.ndarray | None = None,
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Damped least squares on a batch of postures of one chain, inside the joint limits.
+
+    Each step is the Levenberg step on the weighted target residuals plus ``prior`` times
+    the pull towards ``toward`` (default: the standing posture) projected onto the null
+    space of the targets, clipped to the limit box. Damping is relative to ``L^2``, ``L``
+    the batch's mean base-to-target distance, and never falls below ``_MIN_DAMPING L^2``.
+
+    Parameters
+    ----------
+    chain : ChainSolver
+    theta0 : array of shape (B, n), radians
+        Starting angles (the warm start).
+    group : int array of shape (B,)
+        Which of the chain's groups (sides) each posture belongs to.
+    base_r, base_p : arrays of shape (B, 3, 3) and (B, 3)
+        Global frame of the chain's base joint (pelvis frame, file unit).
+    goal : array of shape (B, T, 3), file unit
+        Target positions in the same frame, in the order of the chain's targets.
+    fixed : array of shape (B, P, 3, 3)
+        Local rotations of the path joints the chain does not move.
+    max_iter : int
+        Iterations at most.
+    tol : float, file unit
+        A posture is done when every target is within ``tol`` and no angle moves by more
+        than 1e-3 rad (or, for an unreachable target, when no step helps any more).
+    prior : float
+        Gain (0 to 1) of the posture prior: among the postures reaching the targets it
+        moves towards the one closest to ``toward``, on the angles of
+        :data:`_PRIOR_PULLED`, so redundant joints (knee swivel, how the spine shares a
+        bend, the clavicles) stay natural.
+    damping : float
+        Initial Levenberg damping, relative to ``L^2``.
+    toward : array of shape (B, n), optional, radians
+        The prior's reference posture (default: the chain's standing posture).
+
+    Returns
+    -------
+    theta : array of shape (B, n), radians, inside the limits
+    error : array of shape (B, T), file unit
+        Distance of each target from its goal.
+    iterations : int array of shape (B,)
+    """
+    lower, upper = chain.lower[group], chain.upper[group]
+    standing = chain.standing[group] if toward is None else toward
+    radius, pulled = chain.radius[group], chain.pulled[group] * prior
+    theta = _cap_swing(chain, np.clip(theta0, lower, upper))
+    b = len(theta)
+    scale = float(np.mean(np.sum((goal - base_p[:, None, :]) ** 2, axis=-1))) + 1e-12
+    lam = np.full(b, damping * scale)
+    pos, _, _ = _chain_fk(chain, theta, group, base_r, base_p, fixed, jacobian=False)
+    res, _ = _residual(chain, pos, goal, radius)
+    cost = np.einsum("bi,bi->b", res, res)
+    iterations = np.zeros(b, dtype=np.int64)
+    m = res.shape[1]
+    eye_m = np.eye(m)
+    step_tol = _STEP_TOL  # radians: the prior's pull has settled
+    accept = (tol * float(chain.weights.min())) ** 2
+    active = np.arange(b)
+    # target positions and Jacobian at the current angles, kept from the accepted trial
+    cache_pos, cache_jac, _ = _chain_fk(chain, theta, group, base_r, base_p, fixed,
+                                        jacobian=True)
+    for _ in range(max_iter):
+        if active.size == 0:
+            break
+        th, g = theta[active], group[active]
+        pos_a, jac = cache_pos[active], cache_jac[active]
+        r, proj = _residual(chain, pos_a, goal[active], radius[active])
+        jac = _weighted_jacobian(chain, jac, proj, radius[active])
+        grad = np.einsum("bij,bi->bj", jac, r)
+        pull_to = pulled[active] * (standing[active] - th)
+        # freeze the angles at a limit that the targets push further out; the prior
+        # never pulls an angle into its limit
+        at_low, at_high = th <= lower[active] + 1e-12, th >= upper[active] - 1e-12
+        free = ~((at_low & (grad < 0)) | (at_high & (grad > 0)))
+        jac = jac * free[:, None, :]
+        pull_to = np.where((at_low & (pull_to < 0)) | (at_high & (pull_to > 0)) | ~free, 0.0,
+                           pull_to)
+        jjt = np.einsum("bij,bkj->bik", jac, jac)
+        # damped least squares for the targets, plus the prior's pull projected onto
+        # the null space of the targets (Liegeois 1977): it never disturbs them
+        task = np.linalg.solve(jjt + lam[active, None, None] * eye_m, r[..., None])[..., 0]
+        pull = np.einsum("bij,bj->bi", jac, pull_to)
+        pull = np.linalg.solve(jjt + _MIN_DAMPING * scale * eye_m, pull[..., None])[..., 0]
+        step = np.einsum("bij,bi->bj", jac, task - pull) + pull_to
+        trial = _cap_swing(chain, np.clip(th + step, lower[active], upper[active]))
+        pos_t, jac_t, _ = _chain_fk(chain, trial, g, base_r[active], base_p[active],
+                                    fixed[active], jacobian=True)
+        res_t, _ = _residual(chain, pos_t, goal[active], radius[active])
+        cost_t = np.einsum("bi,bi->b", res_t, res_t)
+        better = (cost_t <= cost[active]) | (cost_t <= accept)
+        iterations[active] += 1
+        good = active[better]
+        theta[good], res[good], cost[good] = trial[better], res_t[better], cost_t[better]
+        cache_pos[good], cache_jac[good] = pos_t[better], jac_t[better]
+        lam[good] = np.maximum(lam[good] * 0.2, _MIN_DAMPING * scale)
+        lam[active[~better]] *= 10.0
+        moved = np.max(np.abs(trial - th), axis=1)
+        done = ((better & (moved < step_tol) & (cost[active] <= accept))
+                | (lam[active] > 1e6 * scale))
+        active = active[~done]
+    res, _ = _residual(chain, cache_pos, goal, radius)
+    error = np.linalg.norm(res.reshape(cache_pos.shape), axis=-1) / chain.weights
+    return theta, error, iterations
+
+
+def _cap_swing(chain: ChainSolver, theta: np.ndarray) -> np.ndarray:
+    """Shorten swings longer than :data:`_MAX_SWING` (in place; returns ``theta``).
+
+    The limit box on ``(x, z)`` has corners beyond a half turn, where the swing-twist
+    angles of a rotation stop being unique; capping the swing keeps every output
+    posture's angles the ones the box checked. The cap moves the swing towards zero
+    along its own direction, so it never leaves the box (which contains zero).
+    """
+    for s, axes in enumerate(chain.dof_axes):
+        if 0 in axes and 1 in axes:
+            cols = [chain.slices[s].start + axes.index(0), chain.slices[s].start + axes.index(1)]
+            swing = theta[:, cols]
+            norm = np.linalg.norm(swing, axis=1, keepdims=True)
+            theta[:, cols] = swing * np.minimum(1.0, _MAX_SWING / np.maximum(norm, 1e-12))
+    return theta
+
+
+def deviations_of(chain: ChainSolver, theta: np.ndarray, group: np.ndarray) -> np.ndarray:
+    """Deviation rotations (B, S, 3, 3) of a chain's angles (B, n)."""
+    out = np.empty((len(theta), len(chain.slices), 3, 3))
+    for s, sl in enumerate(chain.slices):
+        full = np.zeros((len(theta), 3))
+        full[:, list(chain.dof_axes[s])] = theta[:, sl]
+        swing = rotation_exp(np.stack([full[:, 0], np.zeros(len(full)), full[:, 1]], axis=-1))
+        out[:, s] = swing @ _rot_y(full[:, 2])
+    del group
+    return out

@@ -1,0 +1,240 @@
+"""Frame scheduling of :mod:`synthesis.ik`: segments solved side by side, each posture
+warm-started from the frame before, and a repair pass for missed frames.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from synthesis.chains import BodyModel
+from synthesis.ik.solver import (
+    _SPHERES,
+    _STANDING_SHARE,
+    TARGET_ROLES,
+    ChainSolver,
+    chain_solvers,
+    deviations_of,
+    solve_postures,
+)
+
+__all__ = ["PostureSolution", "solve_in_pelvis_frame"]
+
+
+def _pelvis_frame_fk(model: BodyModel, local: np.ndarray,
+                     joints: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """Global rotations and positions (B, J, ...) in the pelvis frame of ``joints``
+    (pelvis descendants, parents first); other entries are left as identity / zero."""
+    b = local.shape[0]
+    n = model.skeleton.n_joints
+    rot = np.tile(np.eye(3), (b, n, 1, 1))
+    pos = np.zeros((b, n, 3))
+    parents, offsets = model.skeleton.parents, model.skeleton.offsets
+    for j in joints:
+        p = parents[j]
+        pos[:, j] = pos[:, p] + rot[:, p] @ offsets[j]
+        rot[:, j] = rot[:, p] @ local[:, j]
+    return rot, pos
+
+
+def _descendants(model: BodyModel) -> tuple[int, ...]:
+    parents = model.skeleton.parents
+    inside = np.zeros(model.skeleton.n_joints, dtype=bool)
+    inside[model.pelvis] = True
+    for j in range(model.pelvis + 1, model.skeleton.n_joints):
+        inside[j] = inside[parents[j]]
+    inside[model.pelvis] = False
+    return tuple(int(j) for j in np.flatnonzero(inside))
+
+
+@dataclass(frozen=True)
+class PostureSolution:
+    """Output of :func:`solve_in_pelvis_frame`.
+
+    Parameters
+    ----------
+    local : array of shape (F, J, 3, 3)
+        BVH local rotations of every joint below the pelvis (the pelvis and its ancestors
+        keep ``fixed``: the caller places the pelvis).
+    errors : dict of str to array of shape (F,), file unit
+        Distance of each target from its goal.
+    iterations : int array of shape (F,)
+        LM iterations, summed over the chains.
+    angles : dict of str to array of shape (F, n), radians
+        The swing-twist angles of each chain, inside its limits.
+    """
+
+    local: np.ndarray
+    errors: dict[str, np.ndarray]
+    iterations: np.ndarray
+    angles: dict[str, np.ndarray]
+
+
+def _spec_paths(chain: ChainSolver) -> list[int]:
+    return [int(np.flatnonzero(chain.path_spec == s)[0]) for s in range(len(chain.slices))]
+
+
+@dataclass(eq=False)
+class _State:
+    """Arrays that the segment sweeps and the repair pass fill in."""
+
+    model: BodyModel
+    solvers: list[ChainSolver]
+    below: tuple[int, ...]
+    targets: dict[str, np.ndarray]
+    local: np.ndarray
+    theta: list[np.ndarray]
+    errors: dict[str, np.ndarray]
+    iterations: np.ndarray
+    initial: dict[str, np.ndarray] | None
+    options: dict
+
+
+def _solve_frames(state: _State, frames: np.ndarray, *, cold: bool, max_iter: int,
+                  chains: tuple[int, ...] | None = None) -> None:
+    """Solve the given chains (indices into ``state.solvers``; default all) for a batch of
+    frames, warm-started from each frame's predecessor unless ``cold``."""
+    model = state.model
+    chains = tuple(range(len(state.solvers))) if chains is None else chains
+    block = state.local[frames]
+    if not cold:  # the joints solved here (and so the torso's clavicles) start as before
+        moved = _controlled_mask(state, chains)
+        block[:, moved] = state.local[frames - 1][:, moved]
+    size = len(frames)
+    for c, chain in enumerate(state.solvers):
+        if c not in chains:
+            continue
+        glob_r, glob_p = _pelvis_frame_fk(model, block, state.below)
+        groups = len(chain.names)
+        group = np.repeat(np.arange(groups), size)
+        base_r = np.concatenate([glob_r[:, chain.bases[g]] for g in range(groups)])
+        base_p = np.concatenate([glob_p[:, chain.bases[g]] for g in range(groups)])
+        goal = np.concatenate([np.stack([state.targets[_SPHERES.get(t, t)][frames]
+                                         for t in chain.targets[g]], 1)
+                               for g in range(groups)])
+        path_fixed = np.concatenate([block[:, chain.paths[g]] for g in range(groups)])
+        if cold and state.initial is not None:
+            theta0 = np.concatenate([np.repeat(state.initial[name][None], size, axis=0)
+                                     for name in chain.names])
+        elif cold:
+            theta0 = chain.standing[group]
+        else:
+            theta0 = np.concatenate([state.theta[c][frames - 1, g] for g in range(groups)])
+        # the prior pulls a warm-started posture mostly towards its predecessor (least
+        # joint velocity, so redundant joints do not jitter), a little towards standing
+        toward = None if cold else theta0 + _STANDING_SHARE * (chain.standing[group] - theta0)
+        th, err, its = solve_postures(chain, theta0, group, base_r, base_p, goal, path_fixed,
+                                      max_iter=max_iter, damping=1e-2 if cold else 1e-4,
+                                      toward=toward, **state.options)
+        dev = deviations_of(chain, th, group)
+        for g in range(groups):
+            rows = slice(g * size, (g + 1) * size)
+            state.theta[c][frames, g] = th[rows]
+            for t, name in enumerate(chain.targets[g]):
+                state.errors[name][frames] = err[rows, t]
+            state.iterations[frames] += its[rows]
+            for s, i in enumerate(_spec_paths(chain)):
+                block[:, chain.paths[g, i]] = (chain.frames[g, i] @ dev[rows, s]
+                                               @ chain.axes_t[g, i])
+    state.local[frames] = block
+
+
+def _controlled_mask(state: _State, chains: tuple[int, ...]) -> np.ndarray:
+    """True for the joints the given chains move, shape (J,)."""
+    mask = np.zeros(state.model.skeleton.n_joints, dtype=bool)
+    for c in chains:
+        chain = state.solvers[c]
+        for g in range(len(chain.names)):
+            mask[chain.paths[g, _spec_paths(chain)]] = True
+    return mask
+
+
+def _repair(state: _State, threshold: float, *, max_iter: int) -> None:
+    """Re-solve, in time order, every frame a chain missed by more than ``threshold``,
+    warm-started from the frame before.
+
+    A segment's first frame starts from the standing guess, and for a posture far from
+    standing LM can settle in a wrong branch (an upper arm twisted the other way round,
+    pinned at its limits) that the rest of the segment inherits. The frame before the
+    segment is (nearly always) right and close, so starting from it finds the right
+    branch; a repaired frame then warm-starts the next one. A new solution is kept only
+    where it lowers the error.
+    """
+    for c, chain in enumerate(state.solvers):
+        names = [t for names in chain.targets for t in names]
+        worst = np.max([state.errors[t] for t in names], axis=0)
+        for f in np.flatnonzero(worst > threshold):
+            if f == 0:
+                continue
+            saved = (state.local[f].copy(), [th[f].copy() for th in state.theta],
+                     {t: e[f] for t, e in state.errors.items()})
+            later = tuple(range(c, len(state.solvers)) if c == 0 else (c,))
+            _solve_frames(state, np.array([f]), cold=False, max_iter=max_iter, chains=later)
+            if max(state.errors[t][f] for t in names) >= worst[f]:
+                state.local[f] = saved[0]
+                for th, old in zip(state.theta, saved[1], strict=True):
+                    th[f] = old
+                for t, value in saved[2].items():
+                    state.errors[t][f] = value
+
+
+def solve_in_pelvis_frame(model: BodyModel, targets: dict[str, np.ndarray], *,
+                          fixed: np.ndarray, segment: int, max_iter: int, first_iter: int,
+                          tol: float, prior: float, repair: float,
+                          initial: dict[str, np.ndarray] | None = None) -> PostureSolution:
+    """Solve every chain over all frames, each posture warm-started from the previous one.
+
+    Parameters
+    ----------
+    model : BodyModel
+    targets : dict of str to array of shape (F, 3), file unit
+        Every target of :data:`TARGET_WEIGHTS`, in the pelvis's local frame.
+    fixed : array of shape (J, 3, 3)
+        Local rotations of the joints no chain moves.
+    segment : int
+        Frames per segment (see Notes).
+    max_iter, first_iter : int
+        LM iterations at most for a warm-started posture, and for a segment's first one.
+    tol : float, file unit
+        Target distance and step size at which a posture is done.
+    prior : float
+        Gain of the standing-posture prior (:func:`solve_postures`).
+    repair : float, file unit
+        Frames a chain misses by more than this are solved again, in time order,
+        warm-started from the frame before (:func:`_repair`).
+    initial : dict of str to array of shape (n,), optional
+        Angles of each chain that start every segment (default: the standing guess).
+
+    Notes
+    -----
+    The recording is cut into segments of ``segment`` frames, solved side by side: first
+    the first frame of every segment, from the standing posture, then the second frame of
+    every segment, each warm-started from the solution of the frame before it, and so on.
+    That is ``segment`` batched solves of ``F / segment`` postures each, every posture
+    but a segment's first started from its predecessor. Thanks to the posture prior a
+    segment's first frame converges to (nearly) the same posture a warm start would have
+    given, so segment joins do not show.
+    """
+    solvers = chain_solvers(model)
+    n_frames = len(next(iter(targets.values())))
+    state = _State(
+        model=model, solvers=solvers, below=_descendants(model), targets=targets,
+        local=np.broadcast_to(fixed, (n_frames,) + fixed.shape).copy(),
+        theta=[np.empty((n_frames, len(c.names), c.n)) for c in solvers],
+        errors={t: np.empty(n_frames) for c in solvers for names in c.targets for t in names},
+        iterations=np.zeros(n_frames, dtype=np.int64), initial=initial,
+        options=dict(tol=tol, prior=prior))
+    starts = np.arange(0, n_frames, max(1, segment))
+    for step in range(max(1, segment)):
+        frames = starts + step
+        frames = frames[frames < n_frames]
+        if frames.size:
+            _solve_frames(state, frames, cold=step == 0,
+                          max_iter=first_iter if step == 0 else max_iter)
+    _repair(state, repair, max_iter=first_iter)
+    errors = {t: e for t, e in state.errors.items() if t in TARGET_ROLES}
+    angles = {name: state.theta[c][:, g] for c, chain in enumerate(solvers)
+              for g, name in enumerate(chain.names)}
+    local, iterations = state.local, state.iterations
+    return PostureSolution(local=local, errors=errors, iterations=iterations, angles=angles)

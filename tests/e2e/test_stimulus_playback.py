@@ -1,0 +1,27 @@
+"""Chromium plays clips the stimulus pipeline rendered (stick figure and points) to `ended`."""
+
+from __future__ import annotations
+
+import pytest
+
+from studies.models import Clip
+from studies.services.paper_studies import demo_study_build
+from tests.studies.conftest import demo_database, demo_db_folder  # noqa: F401
+
+pytestmark = [pytest.mark.browser, pytest.mark.django_db(transaction=True)]
+
+
+def test_generated_clips_play_to_their_end(page, live_server, demo_database):  # noqa: F811
+    demo_study_build(database=demo_database, slug="playback", size=(320, 240))
+    clips = {c.representation: c for c in Clip.objects.filter(group__study__slug="playback")}
+    assert set(clips) == {"stick", "points"}
+    for representation, clip in clips.items():
+        url = live_server.url + clip.video.url
+        page.set_content(f'<video id="v" src="{url}" muted playsinline autoplay></video>')
+        page.wait_for_function("document.getElementById('v').ended === true", timeout=30_000)
+        played = page.evaluate("""() => { const v = document.getElementById('v');
+            return {duration: v.duration, width: v.videoWidth, height: v.videoHeight,
+                    error: v.error && v.error.code}; }""")
+        assert played["error"] is None, representation
+        assert (played["width"], played["height"]) == (320, 240)
+        assert abs(played["duration"] - clip.duration_s) < 0.1, (representation, played)
