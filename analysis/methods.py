@@ -46,11 +46,18 @@ def exclusion_sentence(result: AnalysisResult) -> str:
     no_score = int((result.exclusion_log["reason"] == "no score").sum())
     undefined = (f"; {no_score} participant(s) whose score was undefined were excluded too"
                  if no_score else "")
+    pooled = result.options.get("fence_scope", "group") == "pooled"
+    scope = "computed over all participants" if pooled else f"of their {result.between}"
+    caveat = "" if pooled else (
+        " Fences computed within each group can inflate the false-positive rate of the "
+        "between-group effect (Bakker & Wicherts, 2014); with one fence over all "
+        "participants (fence_scope=\"pooled\") it stays at the nominal level."
+    )
     return (
-        f"Participants whose agreement score lay outside the Tukey fences of their "
-        f"{result.between}, I = [Q1 - {k:g}(Q3 - Q1), Q3 + {k:g}(Q3 - Q1)] (k = {k:g}; "
+        f"Participants whose agreement score lay outside the Tukey fences {scope}, "
+        f"I = [Q1 - {k:g}(Q3 - Q1), Q3 + {k:g}(Q3 - Q1)] (k = {k:g}; "
         f"quartiles computed with the {fence.method} quantile definition), were excluded: "
-        f"{result.n_excluded} of {len(part)} participants ({per_group}){undefined}."
+        f"{result.n_excluded} of {len(part)} participants ({per_group}){undefined}.{caveat}"
     )
 
 

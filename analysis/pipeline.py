@@ -149,6 +149,7 @@ def run_analysis(
     k: float = 1.5,
     correction: str = "auto",
     alpha: float = 0.05,
+    fence_scope: str = "group",
 ) -> AnalysisResult:
     """Run the paper's whole analysis on a tidy response export.
 
@@ -170,6 +171,11 @@ def run_analysis(
         always, or never (passed to ``anova.mixed_anova``).
     alpha : float
         Level of Mauchly's test, in (0, 1).
+    fence_scope : {"group", "pooled"}
+        Tukey fences within each group (the paper's rule) or one fence over every
+        participant. Within-group fences inflate the false-positive rate of the group
+        effect under the null (about 9-13 % at alpha = .05 in ``tests/analysis``'s
+        simulations; Bakker & Wicherts 2014); the pooled fence keeps it at alpha.
 
     Returns
     -------
@@ -196,6 +202,8 @@ def run_analysis(
     2  accuracy       interaction    2
     """
     _check_options(k=k, correction=correction, alpha=alpha)
+    if fence_scope not in ("group", "pooled"):
+        raise ValueError(f"`fence_scope` must be 'group' or 'pooled', got {fence_scope!r}")
     data = _io.load_responses(responses)
     data = _with_between(data, between=between)
     labels = tuple(_measures.emotion_labels(data, labels=labels))
@@ -205,9 +213,12 @@ def run_analysis(
     scores = _agreement.participant_agreement(
         data, method=agreement, group_col="group", labels=list(labels)
     )
-    filtered = _outliers.tukey_filter(scores, score_col="score", group_col="group", k=k)
+    pooled = fence_scope == "pooled"
+    filtered = _outliers.tukey_filter(scores, score_col="score",
+                                      group_col=None if pooled else "group", k=k)
     fences = {
-        g: _outliers.tukey_fences(filtered.loc[filtered["group"] == g, "score"], k=k)
+        g: _outliers.tukey_fences(
+            filtered["score"] if pooled else filtered.loc[filtered["group"] == g, "score"], k=k)
         for g in groups
     }
     log = _outliers.exclusion_log(filtered)
@@ -259,7 +270,7 @@ def run_analysis(
         listwise=listwise,
         options={
             "agreement": agreement, "k": float(k), "correction": correction,
-            "alpha": float(alpha), "padjust": "bonf",
+            "alpha": float(alpha), "padjust": "bonf", "fence_scope": fence_scope,
         },
         versions=software_versions(),
     )

@@ -21,6 +21,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--labels", default=None,
                         help="comma-separated emotion labels in report order (default: sorted)")
     parser.add_argument("--k", type=float, default=1.5, help="Tukey fence multiplier")
+    parser.add_argument("--fence-scope", choices=("group", "pooled"), default="group",
+                        help="Tukey fences within each group (the paper) or over everyone")
     parser.add_argument("--correction", choices=("auto", "always", "never"), default="auto",
                         help="Greenhouse-Geisser correction rule (default: auto)")
     parser.add_argument("--alpha", type=float, default=0.05, help="level of Mauchly's test")
@@ -35,6 +37,7 @@ def run(args: argparse.Namespace) -> int:
     labels = [s.strip() for s in args.labels.split(",")] if args.labels else None
     result = run_analysis(
         args.responses, between=args.between, labels=labels, k=args.k,
+        fence_scope=args.fence_scope,
         correction=args.correction, alpha=args.alpha,
     )
     paths = write_report(result, args.out, figures=not args.no_figures)

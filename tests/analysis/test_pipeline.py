@@ -163,3 +163,22 @@ def test_bad_between_and_options_raise(study):
         run_analysis(study.responses, k=0)
     with pytest.raises(ValueError, match="`correction` must be one of"):
         run_analysis(study.responses, correction="sometimes")
+
+
+def test_pooled_fence_scope_uses_one_fence_and_says_so():
+    import numpy as np
+
+    from analysis.methods import exclusion_sentence
+    from analysis.pipeline import run_analysis
+    from analysis.simulate import simulate_responses
+
+    sim = simulate_responses(n_per_group=12, groups=["a", "b"], labels=["joy", "anger", "sadness"],
+                             rng=np.random.default_rng(4))
+    pooled = run_analysis(sim.responses, fence_scope="pooled")
+    fences = {(f.low, f.high) for f in pooled.fences.values()}
+    assert len(fences) == 1
+    assert "over all participants" in exclusion_sentence(pooled)
+    grouped = run_analysis(sim.responses)
+    assert "Bakker" in exclusion_sentence(grouped)
+    with pytest.raises(ValueError, match="fence_scope"):
+        run_analysis(sim.responses, fence_scope="nope")

@@ -109,7 +109,9 @@ def _pool_children(pid: int) -> list[int]:
 
 
 def test_a_worker_killed_mid_render_leaves_no_broken_clip(worker, demo_database, client):
-    study = demo_study_build(database=demo_database, slug="kill-test", size=(640, 480))
+    # A size no other test renders: outputs are keyed by their parameters, and a finished
+    # file from an earlier test would make every render instant.
+    study = demo_study_build(database=demo_database, slug="kill-test", size=(720, 540))
     stimuli = Path(settings.MEDIA_ROOT) / "stimuli"
     _wait(lambda: any(stimuli.rglob(".*.part*")) or any(stimuli.rglob("*.part")), timeout=120,
           worker=worker, what="a render in progress")
