@@ -519,10 +519,17 @@ class ResampleRunAdmin(admin.ModelAdmin):
 
 @admin.register(Candidate)
 class CandidateAdmin(admin.ModelAdmin):
-    list_display = ("__str__", "run", "start_frame", "n_frames", "expressiveness", "selected")
+    list_display = ("__str__", "run", "start_frame", "n_frames", "expressiveness", "selected", "video")
     list_filter = ("run__emotion", "selected")
     readonly_fields = ("run", "index", "start_frame", "n_frames", "expressiveness", "selected", "preview")
     actions = ["pick"]
+
+    @admin.display(description="preview")
+    def video(self, obj: Candidate) -> str:
+        if not obj.preview:
+            return "-"
+        return format_html('<video src="{}" width="240" muted loop controls preload="none"></video>',
+                           obj.preview.url)
 
     @admin.action(description="Pick as one of my two most expressive (annotator)")
     def pick(self, request: HttpRequest, queryset) -> None:

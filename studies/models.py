@@ -405,6 +405,7 @@ class Candidate(models.Model):
     start_frame = models.PositiveIntegerField()
     n_frames = models.PositiveIntegerField()
     expressiveness = models.FloatField(help_text="Automatic score (see synthesis.expressiveness).")
+    file = models.CharField(max_length=300, blank=True, help_text="The segment's BVH under MEDIA_ROOT.")
     preview = models.FileField(upload_to="candidates/", blank=True)
     selected = models.BooleanField(default=False)
     voters = models.ManyToManyField("auth.User", blank=True, related_name="candidate_votes")

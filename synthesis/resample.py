@@ -51,6 +51,8 @@ from synthesis.transitions import (
 )
 
 __all__ = [
+    "solve_ik_like",
+    "window_trajectories",
     "FEATURES",
     "NEIGHBOURS",
     "PROCESSES",
@@ -426,6 +428,45 @@ class ResampledMotion:
     inputs: list[Trajectories] = field(repr=False)
 
 
+def solve_ik_like(trajectories: Trajectories, template: Motion, chain_map: ChainMap,
+                  **ik_options) -> IKResult:
+    """IK of new trajectories on ``template``'s skeleton.
+
+    A skeleton whose rest pose is not standing (Bandai lays every bone along one axis)
+    takes its twist zeros from the template's most upright recorded frame.
+    """
+    skeleton = template.skeleton
+    try:
+        body_model(skeleton, chain_map)
+        reference = None
+    except ValueError:
+        rotations = local_transforms(template)[0]
+        reference = rotations[standing_frame(skeleton, chain_map, rotations)]
+    return solve_ik(trajectories, skeleton, chain_map, reference=reference, **ik_options)
+
+
+def window_trajectories(trajectories: Trajectories, start: int, n_frames: int, *,
+                        step: int = 1) -> Trajectories:
+    """Frames ``start, start + step, ...`` (``n_frames`` of the input) of ``trajectories``.
+
+    With ``step > 1`` the window is also subsampled (frame time ``step`` times longer),
+    e.g. to the 30 frames/s of the stimulus video before IK.
+    """
+    total = trajectories.n_frames
+    if not (0 <= start and n_frames >= 2 and start + n_frames <= total and step >= 1):
+        raise ValueError(f"window [{start}, {start + n_frames}) step {step} is outside the "
+                         f"{total} frames")
+    window = slice(start, start + n_frames, step)
+    return replace(
+        trajectories,
+        targets={name: values[window] for name, values in trajectories.targets.items()},
+        root_positions=trajectories.root_positions[window],
+        root_rotations=trajectories.root_rotations[window],
+        frame_rotations=trajectories.frame_rotations[window],
+        frame_time=trajectories.frame_time * step,
+    )
+
+
 def resample_motions(
     motions: Sequence[Motion],
     n_frames: int,
@@ -459,13 +500,5 @@ def resample_motions(
     resampled = resample_trajectories(inputs, n_frames, rng=rng,
                                       transition_length=transition_length,
                                       neighbours=neighbours, lowpass_hz=lowpass_hz)
-    skeleton, chain_map = motions[0].skeleton, chain_maps[0]
-    try:
-        body_model(skeleton, chain_map)
-        reference = None
-    except ValueError:  # a rest pose that is not standing (Bandai): use a recorded frame
-        rotations = local_transforms(motions[0])[0]
-        reference = rotations[standing_frame(skeleton, chain_map, rotations)]
-    ik = solve_ik(resampled.trajectories, skeleton, chain_map, reference=reference,
-                  **ik_options)
+    ik = solve_ik_like(resampled.trajectories, motions[0], chain_maps[0], **ik_options)
     return ResampledMotion(motion=ik.motion, resampled=resampled, ik=ik, inputs=inputs)

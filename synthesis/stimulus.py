@@ -24,10 +24,10 @@ from synthesis.skeleton import Motion
 
 __all__ = [
     "RESAMPLE_VERSION", "SOURCES", "load", "source_motion", "segment", "framing_for", "render",
-    "probe", "features", "observed_features", "score", "resample_to_bvh",
+    "probe", "features", "observed_features", "score", "resample_candidates",
 ]
 
-RESAMPLE_VERSION = "1"  # bump when the re-sampling changes, so keyed outputs are regenerated
+RESAMPLE_VERSION = "2"  # bump when the re-sampling changes, so keyed outputs are regenerated
 SOURCES = ("mocap", "ik", "resampled")
 
 
@@ -112,16 +112,57 @@ def score(candidate_features: np.ndarray, observed: Mapping[str, np.ndarray], *,
     return expressiveness_scores(candidate_features, observed, emotion=emotion)
 
 
-def resample_to_bvh(paths: Sequence[str | os.PathLike], out: str | os.PathLike, *, n_frames: int,
-                    seed: int) -> dict:
-    """LGB re-sample the recordings of one emotion into ``n_frames`` new frames, then IK, to BVH."""
+def resample_candidates(paths: Sequence[str | os.PathLike], out_dir: str | os.PathLike, *,
+                        n_frames: int, seed: int, n_candidates: int = 8, seconds: float = 8.0,
+                        video_fps: float = 30.0, lowpass_hz: float | None = 6.0) -> dict:
+    """Re-sample one emotion into a long sequence and write candidate segments as BVH.
+
+    The four LGB processes generate ``n_frames`` frames of new trajectories (section
+    5.2.1; 30,000 in the paper); ``n_candidates`` windows of ``seconds`` are cut from them
+    at regular intervals, subsampled to about the video rate, and only those go through IK:
+    the clips show nothing else, and IK is the costly step. ``lowpass_hz`` smooths the
+    generated targets (not in the paper: each LGB step may jump to another grid cell,
+    which shows as jitter; see :func:`synthesis.resample.resample_trajectories`).
+
+    Returns
+    -------
+    dict
+        ``candidates``: list of ``{"file", "start_frame", "n_frames", "features"}`` (file
+        names inside ``out_dir``; frames of the long sequence), and ``report``: the LGB
+        fidelity and novelty figures of each process.
+    """
     from synthesis.bvh import write_bvh
-    from synthesis.resample import resample_motions
+    from synthesis.mapping import detect_chain_map
+    from synthesis.resample import (
+        emotion_trajectories,
+        resample_trajectories,
+        solve_ik_like,
+        window_trajectories,
+    )
 
     motions = [load(p) for p in paths]
-    result = resample_motions(motions, int(n_frames), rng=int(seed))
-    write_bvh(result.motion, out)
-    return _json_ready(result.resampled.report(result.inputs))
+    if not motions:
+        raise ValueError("`paths` is empty")
+    chain_maps = [detect_chain_map(m.skeleton) for m in motions]
+    inputs = emotion_trajectories(motions, chain_maps=chain_maps)
+    fps = inputs[0].fps
+    lowpass = lowpass_hz if lowpass_hz is not None and lowpass_hz < fps / 2 else None
+    resampled = resample_trajectories(inputs, int(n_frames), rng=int(seed), lowpass_hz=lowpass)
+    long = resampled.trajectories
+    length = min(int(round(seconds * fps)), long.n_frames)
+    step = max(1, int(round(fps / video_fps)))
+    starts = np.linspace(0, long.n_frames - length, max(1, int(n_candidates))).astype(int)
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    candidates = []
+    for i, start in enumerate(starts):
+        window = window_trajectories(long, int(start), length, step=step)
+        motion = solve_ik_like(window, motions[0], chain_maps[0]).motion
+        name = f"candidate-{i:02d}.bvh"
+        write_bvh(motion, out_dir / name)
+        candidates.append({"file": name, "start_frame": int(start), "n_frames": length,
+                           "features": features(motion).tolist()})
+    return {"candidates": candidates, "report": _json_ready(resampled.report(inputs))}
 
 
 def _json_ready(value):

@@ -223,8 +223,7 @@ def study2_finalize(*, study: Study) -> Study:
                 raise ServiceError(f"{run} has no two selected candidates yet")
             cand = selected[clip.metadata["slot"]]
             sources[clip.pk] = ("candidate", cand)
-            long_motion = stimulus.load(media_path(run.output))
-            motions.append(stimulus.segment(long_motion, cand.start_frame, cand.n_frames))
+            motions.append(stimulus.load(media_path(cand.file)))
         else:
             rec = MotionRecord.objects.get(pk=clip.metadata["record"])
             sources[clip.pk] = ("record", rec)

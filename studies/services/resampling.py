@@ -12,6 +12,9 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
+import shutil
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +31,7 @@ __all__ = ["run_request", "run_execute", "candidate_vote", "candidates_select", 
 PICKS_PER_EMOTION = 2
 SEGMENT_SECONDS = 8.0
 N_CANDIDATES = 8
+PREVIEW_SIZE = (320, 240)
 
 
 def run_request(*, database, actor: str, emotion: str, n_frames: int = 30_000, seed: int = 0) -> ResampleRun:
@@ -45,51 +49,97 @@ def _records(run: ResampleRun) -> list[MotionRecord]:
     )
 
 
+def _run_key(run: ResampleRun, records: list[MotionRecord]) -> str:
+    from synthesis import stimulus
+
+    blob = {
+        "in": [r.checksum for r in records],
+        "n": run.n_frames,
+        "seed": run.seed,
+        "candidates": N_CANDIDATES,
+        "seconds": SEGMENT_SECONDS,
+        "v": stimulus.RESAMPLE_VERSION,
+    }
+    return hashlib.sha256(json.dumps(blob, sort_keys=True).encode()).hexdigest()
+
+
 def run_execute(*, run: ResampleRun) -> ResampleRun:
-    """Generate the long sequence (or find it) and propose scored candidate segments."""
+    """Re-sample the run's emotion (or find the finished output) and store scored candidates.
+
+    The output folder (candidate BVH files and ``manifest.json``) is keyed by a hash of the
+    inputs and parameters and is built in a temporary folder renamed into place, so a
+    killed worker never leaves a half output and a re-run finds the finished one.
+    """
     from synthesis import stimulus
 
     records = _records(run)
     if not records:
         raise ServiceError(f"no records of {run.actor} {run.emotion}")
-    inputs = [r.checksum for r in records]
-    key = hashlib.sha256(
-        json.dumps(
-            {"in": inputs, "n": run.n_frames, "seed": run.seed, "v": stimulus.RESAMPLE_VERSION}
-        ).encode()
-    ).hexdigest()
-    rel = Path("resampled") / key[:2] / f"{key}.bvh"
+    key = _run_key(run, records)
+    rel = Path("resampled") / key
     out = media_path(rel)
     ResampleRun.objects.filter(pk=run.pk).update(status=ResampleRun.Status.RUNNING, error="")
-    if not out.exists():
+    if not (out / "manifest.json").exists():
         out.parent.mkdir(parents=True, exist_ok=True)
-        report = stimulus.resample_to_bvh(
-            [media_path(r.file) for r in records], out, n_frames=run.n_frames, seed=run.seed
-        )
-    else:
-        report = dict(run.report)
-    long_motion = stimulus.load(out)
-    seg = int(round(SEGMENT_SECONDS * long_motion.fps))
-    starts = np.linspace(0, max(long_motion.n_frames - seg, 0), N_CANDIDATES).astype(int)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{key[:12]}-", dir=out.parent))
+        try:
+            manifest = stimulus.resample_candidates(
+                [media_path(r.file) for r in records],
+                tmp,
+                n_frames=run.n_frames,
+                seed=run.seed,
+                n_candidates=N_CANDIDATES,
+                seconds=SEGMENT_SECONDS,
+            )
+            (tmp / "manifest.json").write_text(json.dumps(manifest))
+            try:
+                os.replace(tmp, out)
+            except OSError:  # another attempt finished first: keep its output
+                if not (out / "manifest.json").exists():
+                    raise
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
+    manifest = json.loads((out / "manifest.json").read_text())
     observed = stimulus.observed_features(
         [
             (r.emotion, media_path(r.file))
             for r in MotionRecord.objects.filter(database=run.database, actor=run.actor)
         ]
     )
-    features = np.array([stimulus.features(stimulus.segment(long_motion, int(s), seg)) for s in starts])
+    features = np.array([c["features"] for c in manifest["candidates"]])
     scores = stimulus.score(features, observed, emotion=run.emotion)
     with transaction.atomic():
-        run.candidates.all().delete()
-        Candidate.objects.bulk_create(
-            Candidate(run=run, index=i, start_frame=int(s), n_frames=seg, expressiveness=float(sc))
-            for i, (s, sc) in enumerate(zip(starts, scores, strict=True))
-        )
+        existing = {c.index: c for c in run.candidates.all()}
+        for i, (c, sc) in enumerate(zip(manifest["candidates"], scores, strict=True)):
+            fields = dict(
+                start_frame=c["start_frame"],
+                n_frames=c["n_frames"],
+                expressiveness=float(sc),
+                file=str(rel / c["file"]),
+            )
+            if i in existing:
+                Candidate.objects.filter(pk=existing[i].pk).update(**fields)
+            else:
+                Candidate.objects.create(run=run, index=i, **fields)
         run.output = str(rel)
-        run.report = {**report, "checksum": file_sha256(out)}
-        run.status = ResampleRun.Status.DONE
-        run.save(update_fields=["output", "report", "status", "updated_at"])
+        run.report = manifest["report"]
+    _render_previews(run)
+    run.status = ResampleRun.Status.DONE
+    run.save(update_fields=["output", "report", "status", "updated_at"])
     return run
+
+
+def _render_previews(run: ResampleRun) -> None:
+    """A small stick-figure video of every candidate, for the annotators in the admin."""
+    from synthesis import stimulus
+
+    for cand in run.candidates.all():
+        rel = Path("candidates") / f"{file_sha256(media_path(cand.file))}.webm"
+        if not media_path(rel).exists():
+            media_path(rel).parent.mkdir(parents=True, exist_ok=True)
+            stimulus.render(stimulus.load(media_path(cand.file)), media_path(rel), style="stick",
+                            size=PREVIEW_SIZE)
+        Candidate.objects.filter(pk=cand.pk).update(preview=str(rel))
 
 
 @transaction.atomic

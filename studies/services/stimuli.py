@@ -50,12 +50,7 @@ def job_key(job: StimulusJob) -> str:
     if job.record_id:
         source = {"record": job.record.checksum}
     else:
-        cand = job.candidate
-        source = {
-            "run": cand.run.report.get("checksum", cand.run.output),
-            "start": cand.start_frame,
-            "n": cand.n_frames,
-        }
+        source = {"candidate": file_sha256(media_path(job.candidate.file))}
     blob = json.dumps({"v": PIPELINE_VERSION, "source": source, "params": job.params}, sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()
 
@@ -66,9 +61,7 @@ def _motion_for(job: StimulusJob):
     if job.record_id:
         motion = stimulus.load(media_path(job.record.file))
         return stimulus.source_motion(motion, job.params.get("source", "mocap"))
-    cand = job.candidate
-    motion = stimulus.load(media_path(cand.run.output))
-    return stimulus.segment(motion, cand.start_frame, cand.n_frames)
+    return stimulus.load(media_path(job.candidate.file))
 
 
 def job_run(*, job: StimulusJob) -> StimulusJob:
@@ -163,7 +156,9 @@ def resume_generation(*, study: Study) -> int:
 
     if not settings.CELERY_TASK_ALWAYS_EAGER:
         return 0
-    run_ids = {c.metadata["run"] for c in Clip.objects.filter(group__study=study, source=Clip.Source.RESAMPLED)}
+    run_ids = {
+        c.metadata["run"] for c in Clip.objects.filter(group__study=study, source=Clip.Source.RESAMPLED)
+    }
     for run in ResampleRun.objects.filter(pk__in=run_ids).exclude(status=ResampleRun.Status.DONE):
         resample.delay(run.pk)
     if run_ids:

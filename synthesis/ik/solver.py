@@ -362,6 +362,7 @@ def solve_postures(chain: ChainSolver, theta0: np.ndarray, group: np.ndarray,
                    base_r: np.ndarray, base_p: np.ndarray, goal: np.ndarray,
                    fixed: np.ndarray, *, max_iter: int, tol: float, prior: float,
                    damping: float, toward: np.ndarray | None = None,
+                   step_tol: float = _STEP_TOL,
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Damped least squares on a batch of postures of one chain, inside the joint limits.
 
@@ -397,6 +398,8 @@ def solve_postures(chain: ChainSolver, theta0: np.ndarray, group: np.ndarray,
         Initial Levenberg damping, relative to ``L^2``.
     toward : array of shape (B, n), optional, radians
         The prior's reference posture (default: the chain's standing posture).
+    step_tol : float, radians
+        A posture is settled when no angle moves by more (the prior's pull has settled).
 
     Returns
     -------
@@ -418,9 +421,11 @@ def solve_postures(chain: ChainSolver, theta0: np.ndarray, group: np.ndarray,
     iterations = np.zeros(b, dtype=np.int64)
     m = res.shape[1]
     eye_m = np.eye(m)
-    step_tol = _STEP_TOL  # radians: the prior's pull has settled
     accept = (tol * float(chain.weights.min())) ** 2
     active = np.arange(b)
+    # the prior's gain per posture, halved after a rejected step: a pull the linearised
+    # null space does not quite contain cannot then block the targets' progress
+    gain = np.ones(b)
     # target positions and Jacobian at the current angles, kept from the accepted trial
     cache_pos, cache_jac, _ = _chain_fk(chain, theta, group, base_r, base_p, fixed,
                                         jacobian=True)
@@ -432,7 +437,7 @@ def solve_postures(chain: ChainSolver, theta0: np.ndarray, group: np.ndarray,
         r, proj = _residual(chain, pos_a, goal[active], radius[active])
         jac = _weighted_jacobian(chain, jac, proj, radius[active])
         grad = np.einsum("bij,bi->bj", jac, r)
-        pull_to = pulled[active] * (standing[active] - th)
+        pull_to = (pulled[active] * gain[active, None]) * (standing[active] - th)
         # freeze the angles at a limit that the targets push further out; the prior
         # never pulls an angle into its limit
         at_low, at_high = th <= lower[active] + 1e-12, th >= upper[active] - 1e-12
@@ -459,6 +464,8 @@ def solve_postures(chain: ChainSolver, theta0: np.ndarray, group: np.ndarray,
         cache_pos[good], cache_jac[good] = pos_t[better], jac_t[better]
         lam[good] = np.maximum(lam[good] * 0.2, _MIN_DAMPING * scale)
         lam[active[~better]] *= 10.0
+        gain[good] = np.minimum(gain[good] * 2.0, 1.0)
+        gain[active[~better]] *= 0.5
         moved = np.max(np.abs(trial - th), axis=1)
         done = ((better & (moved < step_tol) & (cost[active] <= accept))
                 | (lam[active] > 1e6 * scale))
@@ -495,3 +502,105 @@ def deviations_of(chain: ChainSolver, theta: np.ndarray, group: np.ndarray) -> n
         out[:, s] = swing @ _rot_y(full[:, 2])
     del group
     return out
+
+
+# --------------------------------------------------------------------------- initial guess
+def _wrap(angle: np.ndarray) -> np.ndarray:
+    return (angle + np.pi) % (2 * np.pi) - np.pi
+
+
+def limb_guess(chain: ChainSolver, group: np.ndarray, base_r: np.ndarray, base_p: np.ndarray,
+               goal: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """Closed-form starting angles of a limb whose middle joint is a target (the arm).
+
+    The joints before the ball joint keep ``theta`` (the clavicle its standing angles);
+    the ball joint (shoulder: ``x, z, twist``) swings its bone onto the middle target
+    (the elbow) by the shortest rotation, and with its twist and the hinge's bend (the
+    elbow's ``x``) the next bone points at the tip target (the hand). The solver then
+    only settles the small share the clavicle takes, so a posture far from standing
+    never starts in another branch (an upper arm twisted the other way round).
+
+    Parameters
+    ----------
+    chain : ChainSolver
+    group : int array of shape (B,)
+    base_r, base_p : arrays of shape (B, 3, 3) and (B, 3)
+        Frame of the chain's base (pelvis frame, file unit).
+    goal : array of shape (B, T, 3)
+        Target positions, in the order of the chain's targets.
+    theta : array of shape (B, n), radians
+        Angles of the joints before the ball joint; the rest is overwritten.
+
+    Returns
+    -------
+    array of shape (B, n), radians, clipped to the limits
+        ``theta`` unchanged for a chain of another shape (the legs, the torso).
+    """
+    theta = np.array(theta, dtype=np.float64)
+    ball, hinge = len(chain.slices) - 2, len(chain.slices) - 1
+    if (len(chain.slices) < 2 or chain.dof_axes[ball] != (0, 1, 2)
+            or chain.dof_axes[hinge] != (0,)):
+        return theta
+    i_ball = int(np.flatnonzero(chain.path_spec == ball)[0])
+    i_hinge = int(np.flatnonzero(chain.path_spec == hinge)[0])
+    if list(chain.path_parent[i_hinge:i_hinge + 1]) != [i_ball]:
+        return theta
+    mid = [t for t, i in enumerate(chain.target_path) if i == i_hinge]
+    tip = [t for t, i in enumerate(chain.target_path) if chain.path_parent[i] == i_hinge]
+    if not mid or not tip:
+        return theta
+    # frames down to the ball joint's parent, with the joints before it at ``theta``
+    _, _, devs = _chain_fk(chain, theta, group, base_r, base_p,
+                           np.tile(np.eye(3), (len(theta), len(chain.path_parent), 1, 1)),
+                           jacobian=False)
+    frames, axes_t, offsets = chain.frames[group], chain.axes_t[group], chain.offsets[group]
+    rot, pos = base_r, base_p
+    for i in _ancestors(chain, i_ball):
+        pos = pos + np.einsum("bij,bj->bi", rot, offsets[:, i])
+        s = chain.path_spec[i]
+        if s < 0:  # a joint the chain does not move above the ball joint: no guess
+            return theta
+        rot = rot @ frames[:, i] @ devs[:, s] @ axes_t[:, i]
+    shoulder = pos + np.einsum("bij,bj->bi", rot, offsets[:, i_ball])
+    frame = rot @ frames[:, i_ball]  # the ball joint's neutral anatomical frame
+    to_mid = np.einsum("bji,bj->bi", frame, goal[:, mid[0]] - shoulder)
+    d = to_mid / np.maximum(np.linalg.norm(to_mid, axis=1, keepdims=True), 1e-12)
+    # shortest swing taking the bone axis y onto d: axis e_y x d = (d_z, 0, -d_x)
+    sin_a = np.hypot(d[:, 0], d[:, 2])
+    angle = np.minimum(np.arctan2(sin_a, d[:, 1]), _MAX_SWING)
+    sx = np.where(sin_a > 1e-9, d[:, 2] / np.maximum(sin_a, 1e-12), 0.0) * angle
+    sz = np.where(sin_a > 1e-9, -d[:, 0] / np.maximum(sin_a, 1e-12), 0.0) * angle
+    swing = rotation_exp(np.stack([sx, np.zeros_like(sx), sz], axis=-1))
+    to_tip = np.einsum("bji,bj->bi", frame, goal[:, tip[0]] - goal[:, mid[0]])
+    h = np.einsum("bji,bj->bi", swing, to_tip)  # in the swung frame, before the twist
+    h = h / np.maximum(np.linalg.norm(h, axis=1, keepdims=True), 1e-12)
+    # the hinge bends the next bone in the plane M (0, cos x, sin x), M its frame in the
+    # ball joint's; the twist (about y) keeps the y component, which fixes the bend
+    m = axes_t[:, i_ball] @ frames[:, i_hinge]
+    amp = np.hypot(m[:, 1, 1], m[:, 1, 2])
+    phase = np.arctan2(m[:, 1, 2], m[:, 1, 1])
+    spread = np.arccos(np.clip(h[:, 1] / np.maximum(amp, 1e-12), -1.0, 1.0))
+    sl_b, sl_h = chain.slices[ball], chain.slices[hinge]
+    lo, hi = chain.lower[group][:, sl_h.start], chain.upper[group][:, sl_h.start]
+    candidates = np.stack([phase + spread, phase - spread], axis=1)
+    outside = (np.maximum(lo[:, None] - candidates, 0.0)
+               + np.maximum(candidates - hi[:, None], 0.0))
+    bend = candidates[np.arange(len(theta)), np.argmin(outside, axis=1)]
+    w = np.einsum("bij,bj->bi", m, np.stack([np.zeros_like(bend), np.cos(bend), np.sin(bend)],
+                                            axis=-1))
+    twist = _wrap(np.arctan2(h[:, 0], h[:, 2]) - np.arctan2(w[:, 0], w[:, 2]))
+    # a straight limb has no bend plane: no twist then
+    twist = np.where(np.hypot(h[:, 0], h[:, 2]) > 1e-3, twist, 0.0)
+    theta[:, sl_b] = np.stack([sx, sz, twist], axis=-1)
+    theta[:, sl_h.start] = bend
+    return _cap_swing(chain, np.clip(theta, chain.lower[group], chain.upper[group]))
+
+
+def _ancestors(chain: ChainSolver, i: int) -> list[int]:
+    """Path positions above path joint ``i``, base side first."""
+    out = []
+    k = int(chain.path_parent[i])
+    while k >= 0:
+        out.append(k)
+        k = int(chain.path_parent[k])
+    return out[::-1]

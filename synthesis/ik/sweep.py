@@ -7,6 +7,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.ndimage import gaussian_filter1d, median_filter
 
 from synthesis.chains import BodyModel
 from synthesis.ik.solver import (
@@ -16,10 +17,19 @@ from synthesis.ik.solver import (
     ChainSolver,
     chain_solvers,
     deviations_of,
+    limb_guess,
     solve_postures,
 )
 
 __all__ = ["PostureSolution", "solve_in_pelvis_frame"]
+
+# The smoothing pass (:func:`_smooth`): a median over this many frames drops isolated
+# outliers, then a Gaussian of this standard deviation (frames) spreads what remains of a
+# segment join; the re-solve restores the targets.
+_SMOOTH_MEDIAN = 5
+_SMOOTH_SIGMA = 2.0
+# Gain of the prior towards the smoothed angles in the re-solve.
+_SMOOTH_PRIOR = 0.5
 
 
 def _pelvis_frame_fk(model: BodyModel, local: np.ndarray,
@@ -92,13 +102,17 @@ class _State:
 
 
 def _solve_frames(state: _State, frames: np.ndarray, *, cold: bool, max_iter: int,
-                  chains: tuple[int, ...] | None = None) -> None:
+                  chains: tuple[int, ...] | None = None,
+                  guide: list[np.ndarray] | None = None) -> None:
     """Solve the given chains (indices into ``state.solvers``; default all) for a batch of
-    frames, warm-started from each frame's predecessor unless ``cold``."""
+    frames, warm-started from each frame's predecessor unless ``cold`` (then from the
+    standing guess, the arms from :func:`limb_guess`), or, with ``guide`` (per chain an
+    array (F, G, n) of angles), started from and pulled towards the guide's angles."""
     model = state.model
     chains = tuple(range(len(state.solvers))) if chains is None else chains
     block = state.local[frames]
-    if not cold:  # the joints solved here (and so the torso's clavicles) start as before
+    if not cold and guide is None:  # the joints solved here (and the torso's clavicles)
+        # start as before
         moved = _controlled_mask(state, chains)
         block[:, moved] = state.local[frames - 1][:, moved]
     size = len(frames)
@@ -119,14 +133,20 @@ def _solve_frames(state: _State, frames: np.ndarray, *, cold: bool, max_iter: in
                                      for name in chain.names])
         elif cold:
             theta0 = chain.standing[group]
+        if cold:
+            theta0 = limb_guess(chain, group, base_r, base_p, goal, theta0)
         else:
             theta0 = np.concatenate([state.theta[c][frames - 1, g] for g in range(groups)])
         # the prior pulls a warm-started posture mostly towards its predecessor (least
         # joint velocity, so redundant joints do not jitter), a little towards standing
         toward = None if cold else theta0 + _STANDING_SHARE * (chain.standing[group] - theta0)
+        options = state.options
+        if guide is not None:
+            theta0 = np.concatenate([guide[c][frames, g] for g in range(groups)])
+            toward, options = theta0, {**options, "prior": _SMOOTH_PRIOR}
         th, err, its = solve_postures(chain, theta0, group, base_r, base_p, goal, path_fixed,
                                       max_iter=max_iter, damping=1e-2 if cold else 1e-4,
-                                      toward=toward, **state.options)
+                                      toward=toward, **options)
         dev = deviations_of(chain, th, group)
         for g in range(groups):
             rows = slice(g * size, (g + 1) * size)
@@ -179,6 +199,23 @@ def _repair(state: _State, threshold: float, *, max_iter: int) -> None:
                     state.errors[t][f] = value
 
 
+def _smooth(state: _State, *, max_iter: int) -> None:
+    """Smooth every chain's angles in time and solve all frames again from them.
+
+    Segments solved side by side join where a segment's first frame, started cold,
+    settles its redundant angles (how the clavicle and the chest share a reach, the
+    knee's swivel) slightly differently from the end of the segment before: an isolated
+    jump of the joints the targets do not fix. Filtering the angles over a few frames
+    (a median drops outliers, a Gaussian spreads steps) gives postures close to solutions
+    but smooth; one batched solve from them, its prior pulling towards them in the null
+    space of the targets, reaches the targets again without bringing the jumps back.
+    """
+    guide = [gaussian_filter1d(median_filter(th, size=(_SMOOTH_MEDIAN, 1, 1), mode="nearest"),
+                               _SMOOTH_SIGMA, axis=0, mode="nearest") for th in state.theta]
+    _solve_frames(state, np.arange(len(state.local)), cold=False, max_iter=max_iter,
+                  guide=guide)
+
+
 def solve_in_pelvis_frame(model: BodyModel, targets: dict[str, np.ndarray], *,
                           fixed: np.ndarray, segment: int, max_iter: int, first_iter: int,
                           tol: float, prior: float, repair: float,
@@ -214,7 +251,10 @@ def solve_in_pelvis_frame(model: BodyModel, targets: dict[str, np.ndarray], *,
     That is ``segment`` batched solves of ``F / segment`` postures each, every posture
     but a segment's first started from its predecessor. Thanks to the posture prior a
     segment's first frame converges to (nearly) the same posture a warm start would have
-    given, so segment joins do not show.
+    given. A segment's first frame starts from the standing posture, its arms from the
+    closed-form :func:`limb_guess`, so it finds the branch the recording is in. What
+    remains of the joins (redundant angles settled slightly differently) is removed by a
+    last batched pass from the angles smoothed in time (:func:`_smooth`).
     """
     solvers = chain_solvers(model)
     n_frames = len(next(iter(targets.values())))
@@ -233,6 +273,8 @@ def solve_in_pelvis_frame(model: BodyModel, targets: dict[str, np.ndarray], *,
             _solve_frames(state, frames, cold=step == 0,
                           max_iter=first_iter if step == 0 else max_iter)
     _repair(state, repair, max_iter=first_iter)
+    if n_frames >= _SMOOTH_MEDIAN:
+        _smooth(state, max_iter=max_iter)
     errors = {t: e for t, e in state.errors.items() if t in TARGET_ROLES}
     angles = {name: state.theta[c][:, g] for c, chain in enumerate(solvers)
               for g, name in enumerate(chain.names)}

@@ -1,0 +1,164 @@
+"""The whole loop for the paper's Study 2: real gunicorn, a real Celery worker on Redis, PostgreSQL,
+and ``python -m studies.crowd`` answering over HTTP.
+
+The crowd is planted with a group effect on accuracy (MoCap > IK > re-sampled) and with random
+clickers; the platform must balance the groups, store every answer once, issue codes that
+verify, close the study at its target and build the report on its own, and that report must
+exclude the clickers and recover the planted effect.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+from urllib.parse import urlsplit, urlunsplit
+
+import pandas as pd
+import pytest
+from django.conf import settings
+from django.db import connection
+from django.db.models import Count, Q
+
+from studies.codes import verify_code
+from studies.models import Clip, Participant, Report, Response, Study
+from studies.services.mturk import mturk_verify_results
+from studies.services.paper_studies import study2_build
+from studies.services.studies import study_launch
+from tests.conftest import IN_CI
+from tests.studies.conftest import demo_database, demo_db_folder  # noqa: F401 (fixtures)
+from tests.support.processes import (
+    ROOT,
+    celery_producer,
+    database_url,
+    server_env,
+    start_gunicorn,
+    start_worker,
+    wait_for,
+)
+from webapp.celery import app as celery_app
+
+pytestmark = [pytest.mark.django_db(transaction=True), pytest.mark.services]
+
+TARGET = 8
+# 3 groups x 8 completers (3 of whom leave halfway and come back) + 3 who leave for good; the
+# last to arrive wait for the leavers' slots (freed after the study's abandon_after, 1 min).
+N_CROWD = 27
+SMALL = (160, 120)
+COMPLETED = Q(participants__status=Participant.Status.COMPLETED)
+
+
+def own_broker(redis_url: str, db: int = 12) -> str:
+    """The shared Redis, but a database of our own: concurrent suites must not steal our tasks."""
+    parts = urlsplit(redis_url)
+    return urlunsplit((parts.scheme, parts.netloc, f"/{db}", "", ""))
+
+
+@pytest.fixture
+def postgres_db(db) -> str:
+    if connection.vendor != "postgresql":
+        if IN_CI:
+            pytest.fail("the crowd loop must run on PostgreSQL in CI")
+        pytest.skip("needs PostgreSQL (DATABASE_URL unset)")
+    return database_url(connection.settings_dict)
+
+
+@pytest.fixture
+def stack(postgres_db, redis_url, tmp_path):
+    """A Celery worker (test settings) and gunicorn (local settings) on the test database."""
+    broker = own_broker(redis_url)
+    common = dict(database=postgres_db, broker=broker, media_root=settings.MEDIA_ROOT)
+    with celery_producer(broker):
+        celery_app.control.purge()
+        worker = start_worker(server_env(settings="webapp.settings.test", **common), log_dir=tmp_path)
+        web = None
+
+        def serve() -> str:
+            nonlocal web
+            web, base_url = start_gunicorn(server_env(**common), log_dir=tmp_path, workers=2, threads=4)
+            return base_url
+
+        try:
+            yield worker, serve, common
+        finally:
+            if web is not None:
+                web.stop()
+            worker.stop()
+
+
+def _clips_ready(study: Study) -> bool:
+    clips = list(Clip.objects.filter(group__study=study))
+    return len(clips) == 30 and all(c.is_ready for c in clips)
+
+
+def test_study2_crowd_loop(stack, demo_database, tmp_path):  # noqa: F811 (fixture)
+    started = time.monotonic()
+    worker, serve, common = stack
+    study = study2_build(database=demo_database, n_frames=2_000, size=SMALL, target_per_group=TARGET,
+                         abandon_after_minutes=1)
+    wait_for(lambda: _clips_ready(study), timeout=900, what="Study 2's 30 clips", procs=(worker,))
+    study_launch(study=study)
+    base_url = serve()
+
+    env = server_env(**common)
+    run = subprocess.run(
+        [sys.executable, "-m", "studies.crowd", "--base-url", base_url, "--study", study.slug,
+         "--participants", str(N_CROWD), "--seed", "6", "--time-scale", "0.02", "--abandon-share", "0.1",
+         "--return-share", "0.1", "--clicker-share", "0.2", "--concurrency", str(N_CROWD),
+         "--full-patience", "150"],
+        cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0, run.stderr[-3000:]
+    summary = json.loads(run.stdout)
+    (tmp_path / "crowd.json").write_text(run.stdout)
+    assert summary["errors"] == []
+    assert summary["completed"] == 3 * TARGET and summary["returned"] == 3 and summary["abandoned"] == 6
+
+    # Balanced groups, each at its target; the study closed itself.
+    study.refresh_from_db()
+    assert study.status == Study.Status.CLOSED
+    counts = study.groups.annotate(n=Count("participants", filter=COMPLETED))
+    completed = dict(counts.values_list("name", "n"))
+    assert completed == {"MoCap": TARGET, "IK reconstruction": TARGET, "re-sampled": TARGET}
+
+    # Every answer stored exactly once: what the server acknowledged with 201 is what is stored.
+    responses = Response.objects.filter(participant__study=study)
+    assert responses.count() == summary["answers_created"]
+    assert not responses.values("participant", "trial").annotate(n=Count("id")).filter(n__gt=1).exists()
+    for p in Participant.objects.filter(study=study, status=Participant.Status.COMPLETED):
+        assert p.responses.count() == p.trials.count() == 20
+
+    # Every code verifies, directly and through the MTurk batch verification.
+    assert len(summary["codes"]) == 3 * TARGET
+    tokens = summary["tokens"]
+    for worker_id, code in summary["codes"].items():
+        assert verify_code(code, secret=study.code_secret, study_slug=study.slug,
+                           participant_token=tokens[worker_id])
+    batch = "WorkerId,AssignmentId,Answer.surveycode\n" + "".join(
+        f"{w},AS{w},{c}\n" for w, c in summary["codes"].items())
+    _, verdicts = mturk_verify_results(study=study, csv_text=batch)
+    assert all(v.approve for v in verdicts), [v for v in verdicts if not v.approve]
+
+    # The platform built the report on its own, on the worker.
+    wait_for(lambda: Report.objects.filter(study=study, status__in=["done", "failed"]).exists(),
+             timeout=300, what="the report", procs=(worker,))
+    report = Report.objects.get(study=study)
+    assert report.status == Report.Status.DONE, report.error
+    assert report.trigger == "target reached"
+    assert "kinopsis.reports.build" in worker.log()
+    outdir = Path(settings.MEDIA_ROOT) / report.directory
+
+    # The filter excludes most planted clickers (those who completed) and few diligent raters.
+    people = pd.read_csv(outdir / "participants.csv")
+    excluded = set(people.loc[people["excluded"].astype(bool), "participant"])
+    clickers = set(summary["clickers"]) & set(people["participant"])
+    assert len(clickers) >= 3
+    assert len(clickers & excluded) * 2 > len(clickers), (clickers, excluded)
+    assert len(excluded - clickers) <= 2
+
+    # The report's ANOVA recovers the planted group effect on accuracy.
+    anova = pd.read_csv(outdir / "anova.csv")
+    row = anova[(anova["dv"] == "accuracy") & (anova["source"] == "group")].iloc[0]
+    assert row["p_unc"] < 0.05, anova
+    print(f"crowd loop: {time.monotonic() - started:.0f} s in all, crowd {summary['seconds']} s")
