@@ -24,8 +24,11 @@ body with one IK controller per chain of Figure 3 (:mod:`synthesis.chains`). Her
   is cut into segments solved side by side, frame ``k`` of every segment in one batch,
   each posture warm-started from the solution of the frame before it, whose angles the
   prior then pulls towards (least joint velocity); a segment's first frame starts from a
-  standing guess. A last pass re-solves, in time order and warm-started, any frame a
-  chain missed (a wrong branch found from the standing guess).
+  standing guess, its arms from a closed-form guess (the shoulder swung onto the elbow
+  target, twist and elbow bend pointing the forearm at the hand), so it finds the
+  recording's branch. A repair pass re-solves, in time order and warm-started, any frame
+  a chain missed; a last batched pass re-solves every frame from its chains' angles
+  smoothed in time, pulled towards them, which removes the jumps at segment joins.
 
 Written by hand: scipy's ``least_squares`` solves one small problem per call, a hundred
 times slower here (``bench/bench_ik.py`` measures both), and no maintained numpy/scipy

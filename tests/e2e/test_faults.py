@@ -162,8 +162,8 @@ def test_postgres_restart_recovers_without_restarting_the_app(make_stack):
 
 
 def _waiting_on_lock(stack: Stack) -> bool:
-    rows = stack.sql("SELECT count(*) FROM pg_stat_activity WHERE wait_event_type = 'Lock' "
-                     "AND query ILIKE '%studies_participant%FOR UPDATE%'")
+    # The only lock waiter can be the submission (query texts are truncated: not matched).
+    rows = stack.sql("SELECT count(*) FROM pg_stat_activity WHERE wait_event_type = 'Lock'")
     return rows[0][0] > 0
 
 

@@ -119,6 +119,22 @@ def test_knee_swivel_is_smooth_in_time(bandai_motions, bandai_reconstructions):
                 (name, joint)
 
 
+def test_every_joint_has_no_segment_join_jumps(bandai_motions, bandai_reconstructions):
+    """Every joint, not only the targets: the p99 of the reconstructed frame-to-frame
+    acceleration stays within 10 times the recording's plus 0.25 cm per frame squared on
+    every file. (Before the closed-form arm starts and the smoothing pass, guide_normal's
+    right upper arm reached 14 cm/frame^2 against 0.12; the goal of 2x is not met yet on
+    every file, see the report of bench/bench_ik.py.)"""
+    for name, (rebuilt, _) in bandai_reconstructions.items():
+        original = forward_kinematics(bandai_motions[name])
+        positions = forward_kinematics(rebuilt)
+        acc_a = np.percentile(np.linalg.norm(np.diff(original, 2, axis=0), axis=-1), 99, axis=0)
+        acc_b = np.percentile(np.linalg.norm(np.diff(positions, 2, axis=0), axis=-1), 99, axis=0)
+        worst = int(np.argmax(acc_b - 10 * acc_a))
+        assert np.all(acc_b < 10 * acc_a + 0.25), \
+            (name, rebuilt.skeleton.names[worst], acc_b[worst], acc_a[worst])
+
+
 def test_demo_actor_is_reconstructed_from_its_own_trajectories():
     from synthesis.demo_actor import generate_clip
 
