@@ -23,9 +23,9 @@ install: $(VENV)/.installed
 demo: install
 	$(BIN)/python manage.py migrate --noinput
 	$(BIN)/python manage.py collectstatic --noinput --verbosity 0
-	$(BIN)/python manage.py seed_demo --no-paper
+	$(BIN)/python manage.py seed_demo --no-paper --base-url http://$(HOST):$(PORT)
 	@echo "building the paper's two studies in the background (log: var/paper-studies.log)"
-	@nohup $(BIN)/python manage.py seed_demo --paper-only > var/paper-studies.log 2>&1 &
+	@nohup $(BIN)/python manage.py seed_demo --paper-only --base-url http://$(HOST):$(PORT) > var/paper-studies.log 2>&1 &
 	$(BIN)/python manage.py runserver --noreload $(HOST):$(PORT)
 
 test: install

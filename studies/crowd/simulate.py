@@ -164,9 +164,13 @@ class ApiClient:
 
 
 def planted_effect(groups: Sequence[str], labels: Sequence[str], *, spread: float = 2.0) -> dict:
-    """A per-group perceivability effect: logit shifts from ``+spread/2`` (first group) down to
-    ``-spread/2`` (last), the same for every emotion (a main effect of group on accuracy)."""
-    shifts = np.linspace(spread / 2, -spread / 2, len(groups))
+    """A per-group perceivability effect: logit shifts from ``+spread`` (first group) down to 0
+    (last), the same for every emotion (a main effect of group on accuracy).
+
+    No group is pushed below the model's base perceivability, so diligent raters stay well
+    above chance everywhere and random clickers remain distinguishable from them.
+    """
+    shifts = np.linspace(spread, 0.0, len(groups))
     return {"accuracy": {(g, e): float(s) for g, s in zip(groups, shifts, strict=True) for e in labels}}
 
 

@@ -23,6 +23,18 @@ from studies.services.stimuli import media_path, resume_generation
 from studies.services.studies import study_launch, study_missing_clips
 
 DEMO_DB = "demo actor"
+INSTRUCTIONS = (
+    "You will watch short silent clips of a moving figure, each twice, in random order. "
+    "Watch each clip to the end; then say which emotion the movement expresses, and rate how "
+    "positive or negative (valence) and how calm or excited (arousal) it looks. There are no "
+    "right or wrong answers: go with your first impression."
+)
+CONSENT = (
+    "This demo study is run by a research team studying how people perceive emotion in body "
+    "movement. Taking part takes about 10 minutes. We record your answers, your age and gender, "
+    "and the time you take; nothing that identifies you. You may stop at any time."
+)
+STUDY_TEXT = {"instructions": INSTRUCTIONS, "consent_text": CONSENT, "target_per_group": 20}
 ADMIN_USER = "experimenter"
 
 
@@ -45,11 +57,11 @@ class Command(BaseCommand):
                **options) -> None:
         password = self._experimenter()
         database = self._database(repetitions)
-        studies = [] if paper_only else [demo_study_build(database=database, target_per_group=20)]
+        studies = [] if paper_only else [demo_study_build(database=database, **STUDY_TEXT)]
         if not no_paper:
             self.stdout.write("building the paper's studies (rendering clips; a minute or two)...")
-            one = study1_build(database=database, target_per_group=20)
-            two = study2_build(database=database, n_frames=frames, target_per_group=20)
+            one = study1_build(database=database, **STUDY_TEXT)
+            two = study2_build(database=database, n_frames=frames, **STUDY_TEXT)
             one.exclusive_with.add(two)
             studies += [one, two]
         for study in studies:
