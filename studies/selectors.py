@@ -8,33 +8,14 @@ from typing import IO
 
 from django.db.models import Count, Q
 
+from analysis.io import REQUIRED_COLUMNS
 from studies.models import Participant, Response, Study
 
 __all__ = ["EXPORT_COLUMNS", "response_rows", "write_responses_csv", "responses_frame", "study_progress"]
 
-EXPORT_COLUMNS = [
-    "study",
-    "group",
-    "participant",
-    "age",
-    "gender",
-    "clip",
-    "intended_emotion",
-    "source",
-    "representation",
-    "repetition",
-    "position",
-    "chosen_emotion",
-    "correct",
-    "valence",
-    "arousal",
-    "response_ms",
-    "watched_to_end",
-    "too_fast",
-    "participant_status",
-    "served_at",
-    "answered_at",
-]
+# The export is the analysis library's input: its columns are defined there once, plus the
+# platform's quality flags.
+EXPORT_COLUMNS = [*REQUIRED_COLUMNS, "too_fast", "participant_status"]
 
 
 def response_rows(*, study: Study, include_excluded: bool = True) -> Iterator[dict]:

@@ -59,6 +59,16 @@ def _clip(
     )
 
 
+def _mocap_clip(group: Group, rec: MotionRecord, *, name: str, style: str, size: tuple[int, int],
+                framing: dict) -> Clip:
+    """A clip showing a recording as captured, with its generation job."""
+    clip = _clip(group, name=name, emotion=rec.emotion, record=rec, source=Clip.Source.MOCAP,
+                 representation=style)
+    StimulusJob.objects.create(clip=clip, record=rec, params={
+        "source": "mocap", "style": style, "size": list(size), "framing": framing})
+    return clip
+
+
 def _check_labels(study: Study, emotions: set[str]) -> None:
     unknown = sorted(emotions - set(study.emotion_labels))
     if unknown:
@@ -96,24 +106,8 @@ def study1_build(
             order += 1
             for info in chosen:
                 rec = records[info.id]
-                clip = _clip(
-                    group,
-                    name=f"{rec.actor} {rec.action} {rec.emotion} ({style})",
-                    emotion=rec.emotion,
-                    record=rec,
-                    source=Clip.Source.MOCAP,
-                    representation=style,
-                )
-                StimulusJob.objects.create(
-                    clip=clip,
-                    record=rec,
-                    params={
-                        "source": "mocap",
-                        "style": style,
-                        "size": list(size),
-                        "framing": framings[style],
-                    },
-                )
+                _mocap_clip(group, rec, name=f"{rec.actor} {rec.action} {rec.emotion} ({style})",
+                            style=style, size=size, framing=framings[style])
     jobs_enqueue(study=study)
     return study
 
@@ -285,18 +279,7 @@ def demo_study_build(
         framing = _framing(motions, style, size)
         group = Group.objects.create(study=study, name=label, order=order)
         for rec in chosen:
-            clip = _clip(
-                group,
-                name=f"{rec.action} {rec.emotion} ({style})",
-                emotion=rec.emotion,
-                record=rec,
-                source=Clip.Source.MOCAP,
-                representation=style,
-            )
-            StimulusJob.objects.create(
-                clip=clip,
-                record=rec,
-                params={"source": "mocap", "style": style, "size": list(size), "framing": framing},
-            )
+            _mocap_clip(group, rec, name=f"{rec.action} {rec.emotion} ({style})", style=style,
+                        size=size, framing=framing)
     jobs_enqueue(study=study)
     return study
