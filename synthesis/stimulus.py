@@ -14,16 +14,17 @@ from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
+from scipy.ndimage import gaussian_filter1d
 
 from synthesis.bvh import read_bvh
-from synthesis.camera import Framing
+from synthesis.camera import Framing, up_vector
 from synthesis.encode import probe_video
 from synthesis.expressiveness import expressiveness_scores, motion_features
-from synthesis.render import RenderStyle, figure_from_motion, fit_figure_framing, render_motion
+from synthesis.render import Figure, RenderStyle, figure_from_motion, fit_figure_framing, render_motion
 from synthesis.skeleton import Motion
 
 __all__ = [
-    "RESAMPLE_VERSION", "SOURCES", "load", "source_motion", "segment", "framing_for", "render",
+    "RESAMPLE_VERSION", "SOURCES", "in_place", "load", "source_motion", "segment", "framing_for", "render",
     "probe", "features", "observed_features", "score", "resample_candidates",
 ]
 
@@ -60,13 +61,46 @@ def _style(size: Sequence[int]) -> RenderStyle:
     return dataclasses.replace(RenderStyle(), width=width, height=height)
 
 
+def in_place(figure: Figure, *, window_s: float = 0.5) -> Figure:
+    """Remove the character's slow travel over the floor, keeping every movement of the body.
+
+    The smoothed horizontal path of the pelvis (its straight-line trend plus the Gaussian
+    smoothed remainder, sigma ``window_s``) is subtracted
+    from every point, so a walk is shown in place, as on a treadmill, the way point-light
+    walkers usually are (Johansson 1973; Troje 2002), while steps, sway and bounce stay. It
+    keeps the figure at the centre of the scene and at one size whatever the distance a
+    sequence covers: a camera framing a 10 m walk would show a figure a few pixels tall.
+    """
+    pelvis = figure.effectors["pelvis"]
+    up = up_vector(figure.up)
+    sigma = max(window_s * figure.fps, 1e-6)
+    # The steady part of the travel is a straight line; only the rest is smoothed, so the
+    # filter's edges do not leave a walk drifting at its start and end.
+    t = np.arange(len(pelvis), dtype=float)
+    design = np.stack([np.ones_like(t), t], axis=1)
+    coef, *_ = np.linalg.lstsq(design, pelvis, rcond=None)
+    line = design @ coef
+    smooth = line + gaussian_filter1d(pelvis - line, sigma, axis=0, mode="nearest")
+    travel = smooth - smooth[0]
+    travel -= (travel @ up)[:, None] * up  # horizontal only: the body still rises and sinks
+    return dataclasses.replace(
+        figure,
+        positions=figure.positions - travel[:, None, :],
+        effectors={name: v - travel for name, v in figure.effectors.items()},
+    )
+
+
+def _figure(motion: Motion) -> Figure:
+    return in_place(figure_from_motion(motion))
+
+
 def framing_for(motions: Iterable[Motion], *, style: str = "stick", size: Sequence[int] = (640, 480)) -> dict:
     """Return the one framing (as a JSON-ready dict) that fits every motion at one scale.
 
     ``style`` is accepted for symmetry: both representations are framed on the whole body,
     so a clip looks the same size as a stick figure and as points.
     """
-    figures = [figure_from_motion(m) for m in motions]
+    figures = [_figure(m) for m in motions]
     if not figures:
         raise ValueError("`motions` is empty")
     return dataclasses.asdict(fit_figure_framing(figures, style=_style(size)))
@@ -77,8 +111,8 @@ def render(motion: Motion, out: str | os.PathLike, *, style: str = "stick",
            poster: str | os.PathLike | None = None) -> dict:
     """Render ``motion`` to ``out`` (.webm, atomically) with a poster; return the renditions."""
     camera = Framing(**framing) if framing else None
-    result = render_motion(motion, Path(out), representation=style, camera=camera, style=_style(size),
-                           poster=poster)
+    result = render_motion(_figure(motion), Path(out), representation=style, camera=camera,
+                           style=_style(size), poster=poster)
     return {kind: str(path) for kind, path in result.renditions.items()}
 
 

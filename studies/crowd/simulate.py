@@ -4,7 +4,8 @@ Each simulated participant enters with MTurk ids, is assigned by the server, "wa
 served clip (sleeps its ``duration_s`` times ``time_scale``), then answers with the rater
 model of :mod:`analysis.simulate` (``CrowdModel.trial`` + ``answer``). Some participants
 abandon halfway and never return, some abandon halfway and come back later with the same
-workerId (the server resumes them), and a planted set answers as random clickers.
+workerId (the server resumes them), and a planted share answers as random clickers
+(stratified by the group the server assigned, see ``_Crowd._plant_clicker``).
 
 This module does not import Django: it takes an :class:`AnswerKey` (what the experimenter
 knows about the clips, keyed by the URL the API serves) and talks HTTP only. It uses the
@@ -17,8 +18,10 @@ from __future__ import annotations
 import dataclasses
 import http.client
 import json
+import math
 import threading
 import time
+from collections import defaultdict
 from collections.abc import Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -178,7 +181,6 @@ def planted_effect(groups: Sequence[str], labels: Sequence[str], *, spread: floa
 class _Member:
     worker_id: str
     role: str  # "complete", "abandon" or "return"
-    clicker: bool
     seed: int
 
 
@@ -187,12 +189,8 @@ def _plan_members(config: CrowdConfig, rng: np.random.Generator) -> list[_Member
     order = rng.permutation(n)
     n_abandon, n_return = round(n * config.abandon_share), round(n * config.return_share)
     roles = ["abandon"] * n_abandon + ["return"] * n_return + ["complete"] * (n - n_abandon - n_return)
-    clickers = set(rng.permutation(n)[: round(n * config.clicker_share)].tolist())
     run = f"{config.seed:04d}{int(rng.integers(16**6)):06X}"
-    return [
-        _Member(f"A{run}W{i:04d}", roles[int(order[i])], i in clickers, int(rng.integers(2**62)))
-        for i in range(n)
-    ]
+    return [_Member(f"A{run}W{i:04d}", roles[int(order[i])], int(rng.integers(2**62))) for i in range(n)]
 
 
 class _Crowd:
@@ -210,8 +208,26 @@ class _Crowd:
             effect=effect,
         )
         self.members = _plan_members(config, rng)
-        self.summary = CrowdSummary(clickers=[m.worker_id for m in self.members if m.clicker])
+        self.summary = CrowdSummary()
         self._lock = threading.Lock()
+        self._enrolled_in: dict[str, int] = defaultdict(int)
+        self._clickers_in: dict[str, int] = defaultdict(int)
+
+    def _plant_clicker(self, member: _Member, group: str) -> bool:
+        """Decide, once the server has assigned the group, whether ``member`` clicks at random.
+
+        Clickers are planted stratified by group (each group's running share rounded to
+        ``clicker_share``), so that no group gets most of them by chance: the filter under
+        test fences scores within each group.
+        """
+        with self._lock:
+            self._enrolled_in[group] += 1
+            due = math.floor(self.config.clicker_share * self._enrolled_in[group] + 0.5)
+            if self._clickers_in[group] >= due:
+                return False
+            self._clickers_in[group] += 1
+            self.summary.clickers.append(member.worker_id)
+            return True
 
     def _count(self, name: str, by: int = 1) -> None:
         with self._lock:
@@ -303,7 +319,7 @@ class _Crowd:
                 self.summary.tokens[member.worker_id] = token
             rater = dataclasses.replace(
                 rater_draw(self.model, participant=member.worker_id, group=group, rng=rng),
-                random_clicker=member.clicker,
+                random_clicker=self._plant_clicker(member, group),
             )
             half = max(1, int(enrolled["n_trials"]) // 2)
             stop = None if member.role == "complete" else half

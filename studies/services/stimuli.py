@@ -30,7 +30,7 @@ __all__ = [
 ]
 
 logger = logging.getLogger(__name__)
-PIPELINE_VERSION = "1"  # bump when rendering changes, so keyed outputs are regenerated
+PIPELINE_VERSION = "2"  # bump when rendering changes, so keyed outputs are regenerated
 
 
 def media_path(rel: str | Path) -> Path:

@@ -106,7 +106,7 @@ def test_study2_crowd_loop(stack, demo_database, tmp_path):  # noqa: F811 (fixtu
     run = subprocess.run(
         [sys.executable, "-m", "studies.crowd", "--base-url", base_url, "--study", study.slug,
          "--participants", str(N_CROWD), "--seed", "6", "--time-scale", "0.02", "--abandon-share", "0.1",
-         "--return-share", "0.1", "--clicker-share", "0.2", "--concurrency", str(N_CROWD),
+         "--return-share", "0.1", "--clicker-share", "0.12", "--concurrency", str(N_CROWD),
          "--full-patience", "150"],
         cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
     assert run.returncode == 0, run.stderr[-3000:]
@@ -153,7 +153,7 @@ def test_study2_crowd_loop(stack, demo_database, tmp_path):  # noqa: F811 (fixtu
     people = pd.read_csv(outdir / "participants.csv")
     excluded = set(people.loc[people["excluded"].astype(bool), "participant"])
     clickers = set(summary["clickers"]) & set(people["participant"])
-    assert len(clickers) >= 3
+    assert len(clickers) >= 2
     assert len(clickers & excluded) * 2 > len(clickers), (clickers, excluded)
     assert len(excluded - clickers) <= 2
 

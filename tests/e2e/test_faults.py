@@ -78,7 +78,7 @@ def make_stack(tmp_path):
     _need_binaries()
     started: list = []
 
-    def make(*, target: int = 20, workers: int = 2, worker: bool = False) -> Stack:
+    def make(*, target: int = 20, workers: int = 2, worker: bool = False, clips: int = 2) -> Stack:
         pg = PrivatePostgres()
         redis = PrivateRedis(tmp_path, persist=True)
         pg.init()
@@ -88,8 +88,8 @@ def make_stack(tmp_path):
         env = server_env(database=pg.url(), broker=redis.url, media_root=tmp_path / "media")
         migrate(env)
         seeded = subprocess.run(
-            [sys.executable, "-m", "tests.support.seed_study", "faults", "--groups", "2", "--clips", "2",
-             "--target", str(target)],
+            [sys.executable, "-m", "tests.support.seed_study", "faults", "--groups", "2",
+             "--clips", str(clips), "--target", str(target)],
             cwd=ROOT, env=env, check=True, capture_output=True, text=True, timeout=120)
         web, base_url = start_gunicorn(env, log_dir=tmp_path, workers=workers)
         started.append(web)
@@ -125,12 +125,14 @@ def _answer_one(client: ApiClient, token: str) -> tuple[int, dict]:
 def test_redis_restart_during_collection(make_stack):
     """Participants keep rating while Redis is down; after its restart the worker takes queued
     work again (the study reaches its target and its report is built)."""
-    stack = make_stack(worker=True, target=4)
-    crowd = stack.crowd(8, time_scale=0.5, seed=1)  # 2 groups x 4 = the target, about 9 s each
+    # One clip per emotion, so that the report's analysis has every cell; 10 trials of about 1 s.
+    stack = make_stack(worker=True, target=4, clips=5)
+    crowd = stack.crowd(8, time_scale=0.25, seed=1)  # 2 groups x 4 = the target
     time.sleep(1.5)
     stack.redis.stop()
+    before = stack.sql("SELECT count(*) FROM studies_response")[0][0]
     time.sleep(3.5)
-    answered_while_down = stack.sql("SELECT count(*) FROM studies_response")[0][0]
+    answered_while_down = stack.sql("SELECT count(*) FROM studies_response")[0][0] - before
     stack.redis.start()
     assert stack.sql("SELECT count(*) FROM studies_participant WHERE status = 'completed'") == [(0,)]
     out, err = crowd.communicate(timeout=180)
@@ -138,7 +140,7 @@ def test_redis_restart_during_collection(make_stack):
     summary = json.loads(out)
     assert summary["errors"] == [] and summary["completed"] == 8, summary["errors"]
     assert answered_while_down >= 8
-    assert stack.sql("SELECT count(*) FROM studies_response")[0][0] == summary["answers_created"] == 8 * 4
+    assert stack.sql("SELECT count(*) FROM studies_response")[0][0] == summary["answers_created"] == 8 * 10
     wait_for(lambda: stack.sql("SELECT status FROM studies_report") == [("done",)], timeout=180,
              what="the report, built by the reconnected worker", procs=(stack.worker,))
 
@@ -159,7 +161,7 @@ def test_study_reaching_its_target_while_redis_is_down(make_stack):
     assert stack.sql("SELECT status FROM studies_study WHERE slug = %s", stack.slug) == [("closed",)]
     stack.redis.start()
     assert summary["errors"] == [] and summary["completed"] == 8, summary["errors"]
-    wait_for(lambda: stack.sql("SELECT status FROM studies_report") == [("done",)], timeout=120,
+    wait_for(lambda: stack.sql("SELECT status FROM studies_report") == [("done",)], timeout=60,
              what="the report queued while Redis was down", procs=(stack.worker,))
 
 
