@@ -1,12 +1,18 @@
 """Benchmark: whole-body IK frames per second, batched LM versus per-frame scipy.optimize.
 
 Reconstructs motions from their own trajectories (:func:`synthesis.ik.reconstruct`) on one
-core and prints frames per second and the target errors (head, hands, elbows, feet; file
-unit). In the same run, a straightforward baseline solves the same frames one by one with
+core and prints frames per second, the target errors (head, hands, elbows, feet; file
+unit) and the smoothness: per joint group (torso, arms, legs, each with the joints below
+it), the worst ratio of the reconstruction's 99th-percentile frame-to-frame acceleration
+to the recording's, ``p99(rebuilt) / (p99(original) + floor)``. The goal is a ratio of at
+most 2 on every joint of every file (``floor`` = 0.025 cm/frame^2 at 30 fps, i.e.
+22.5 cm/s^2, scaled to the frame rate, so the goal reads "within twice the recording's
+plus 0.05 cm/frame^2" on the Bandai files); the count of files meeting it is printed.
+In the same run, a straightforward baseline solves the same frames one by one with
 ``scipy.optimize.least_squares`` (trust-region reflective, box bounds = the joint limits,
 finite-difference Jacobian, warm-started from the previous frame) on the same chain
 model, targets and order (torso, then arms, then legs); its frames per second and errors
-are printed beside ours, on the same frames.
+and smoothness are printed beside ours, on the same frames.
 
 Data: the shared Bandai set (20 files, 30 fps, cm) when ``../shared`` exists beside the
 project; always the demo actor at 200 fps (``synthesis.demo_actor``), or a procedural
@@ -38,13 +44,20 @@ from synthesis import ik  # noqa: E402
 from synthesis.bvh import read_bvh  # noqa: E402
 from synthesis.chains import body_model, standing_frame  # noqa: E402
 from synthesis.ik import solver, sweep  # noqa: E402
-from synthesis.kinematics import local_transforms  # noqa: E402
+from synthesis.kinematics import (  # noqa: E402
+    forward_kinematics,
+    local_transforms,
+    motion_from_local_rotations,
+)
 from synthesis.mapping import detect_chain_map  # noqa: E402
 from synthesis.skeleton import Motion  # noqa: E402
 from synthesis.trajectories import extract_trajectories  # noqa: E402
 
 BANDAI = ROOT.parent / "shared" / "mocap" / "bandai-namco-1"
 NAMES = ("head", "hand_l", "hand_r", "elbow_l", "elbow_r", "foot_l", "foot_r")
+# cm/s^2 added to the recording's acceleration (0.025 cm/frame^2 at 30 fps): a still
+# joint's accelerations are noise, which a ratio alone would blow up
+ACCELERATION_FLOOR = 22.5
 
 
 def _demo_motions() -> list[tuple[str, Motion]]:
@@ -53,13 +66,14 @@ def _demo_motions() -> list[tuple[str, Motion]]:
     except ImportError:  # the demo actor is not installed: a procedural stand-in
         return [("synthetic", _synthetic_motion())]
     return [(f"demo {a} {e}", generate_clip(a, e, rng=0))
-            for a, e in (("walk", "happiness"), ("wave", "sadness"), ("bow", "stress"))]
+            for a, e in (("walk", "happiness"), ("walk", "sadness"), ("wave", "sadness"),
+                         ("wave", "stress"), ("bow", "stress"), ("bow", "neutral"),
+                         ("pick", "neutral"), ("pick", "relaxedness"))]
 
 
 def _synthetic_motion() -> Motion:
     """A 10 s, 200 fps swaying and reaching motion on the demo skeleton."""
     from synthesis.demo.skeleton import demo_skeleton
-    from synthesis.kinematics import motion_from_local_rotations
 
     skeleton = demo_skeleton()
     chain_map = detect_chain_map(skeleton)
@@ -89,29 +103,71 @@ def _summary(reports: list[dict]) -> str:
     return "  ".join(f"{n} {m:.4f}/{p:.3f}/{x:.2f}" for n, (m, p, x) in worst.items())
 
 
+def _joint_groups(motion: Motion) -> dict[str, np.ndarray]:
+    """Joint indices of each group: the chain's joints and every joint below them."""
+    skeleton = motion.skeleton
+    chain_map = detect_chain_map(skeleton)
+    model = _model(motion, chain_map)
+    group = np.full(skeleton.n_joints, "", dtype=object)
+    for chain, specs in model.chains.items():
+        for spec in specs:
+            group[spec.joint] = chain.split("_")[0] + ("s" if chain != "torso" else "")
+    for j in range(skeleton.n_joints):  # parents precede children
+        if not group[j] and skeleton.parents[j] >= 0:
+            group[j] = group[skeleton.parents[j]]
+    return {g: np.flatnonzero(group == g) for g in ("torso", "arms", "legs")}
+
+
+def _p99_acceleration(motion: Motion) -> np.ndarray:
+    """99th percentile over frames of each joint's |second difference|, shape (J,)."""
+    positions = forward_kinematics(motion)
+    return np.percentile(np.linalg.norm(np.diff(positions, 2, axis=0), axis=-1), 99, axis=0)
+
+
+def smoothness(original: Motion, rebuilt: Motion) -> dict[str, float]:
+    """Worst ratio per joint group of p99 accelerations, rebuilt / (original + floor)."""
+    floor = ACCELERATION_FLOOR * original.frame_time ** 2
+    ratio = _p99_acceleration(rebuilt) / (_p99_acceleration(original) + floor)
+    return {g: float(ratio[joints].max()) for g, joints in _joint_groups(original).items()}
+
+
+def _smooth_summary(ratios: list[dict[str, float]]) -> str:
+    worst = {g: max(r[g] for r in ratios) for g in ratios[0]}
+    passed = sum(max(r.values()) <= 2.0 for r in ratios)
+    return ("  ".join(f"{g} {v:.2f}" for g, v in worst.items())
+            + f"  (files with every joint <= 2: {passed}/{len(ratios)})")
+
+
 def bench_ours(label: str, motions: list[tuple[str, Motion]]) -> None:
     frames = seconds = 0.0
-    reports = []
+    reports, ratios = [], []
     for _, motion in motions:
-        _, report = ik.reconstruct(motion)
+        rebuilt, report = ik.reconstruct(motion)
         frames += motion.n_frames
         seconds += report["seconds"]
         reports.append(report)
+        ratios.append(smoothness(motion, rebuilt))
     print(f"{label}: {len(motions)} motions, {int(frames)} frames, "
           f"{frames / seconds:,.0f} frames/s (batched LM)")
     print(f"    worst-file mean/p99/max error per target: {_summary(reports)}")
+    print(f"    worst-file p99 acceleration ratio per joint group: {_smooth_summary(ratios)}")
 
 
-def _baseline(motion: Motion, n_frames: int) -> tuple[float, dict[str, np.ndarray]]:
-    """Per-frame scipy least_squares on the first ``n_frames`` frames: (fps, errors)."""
-    chain_map = detect_chain_map(motion.skeleton)
-    rotations = local_transforms(motion)[0]
+def _model(motion: Motion, chain_map):
     try:
-        model = body_model(motion.skeleton, chain_map)
+        return body_model(motion.skeleton, chain_map)
     except ValueError:
-        model = body_model(motion.skeleton, chain_map,
-                           reference=rotations[standing_frame(motion.skeleton, chain_map,
-                                                              rotations)])
+        rotations = local_transforms(motion)[0]
+        return body_model(motion.skeleton, chain_map,
+                          reference=rotations[standing_frame(motion.skeleton, chain_map,
+                                                             rotations)])
+
+
+def _baseline(motion: Motion, n_frames: int) -> tuple[float, dict[str, np.ndarray], Motion]:
+    """Per-frame scipy least_squares on the first ``n_frames`` frames: (fps, errors,
+    the solved motion)."""
+    chain_map = detect_chain_map(motion.skeleton)
+    model = _model(motion, chain_map)
     traj = extract_trajectories(motion, chain_map)
     to_pelvis = np.swapaxes(traj.root_rotations, -1, -2) @ traj.frame_rotations
     targets = {n: np.einsum("fij,fj->fi", to_pelvis, traj.targets[n])[:n_frames]
@@ -151,21 +207,30 @@ def _baseline(motion: Motion, n_frames: int) -> tuple[float, dict[str, np.ndarra
                 for t, name in enumerate(names):
                     if name in errors:
                         errors[name][f] = np.linalg.norm(pos[0, t] - goal[0, t])
-    return n_frames / (time.perf_counter() - start), errors
+    fps = n_frames / (time.perf_counter() - start)
+    root_r = np.asarray(traj.root_rotations[:n_frames], dtype=np.float64)
+    root, translations = ik._place_pelvis(model, local, traj.root_positions[:n_frames], root_r)
+    solved = motion_from_local_rotations(motion.skeleton, local, root, motion.frame_time,
+                                         translations=translations)
+    return fps, errors, solved
 
 
 def bench_baseline(label: str, motion: Motion, n_frames: int) -> None:
     n_frames = min(n_frames, motion.n_frames)
-    fps, errors = _baseline(motion, n_frames)
+    fps, errors, solved = _baseline(motion, n_frames)
     head = Motion(skeleton=motion.skeleton, frame_time=motion.frame_time,
                   values=motion.values[:n_frames])
-    _, ours = ik.reconstruct(head)
+    rebuilt, ours = ik.reconstruct(head)
     print(f"{label}, first {n_frames} frames: scipy least_squares per frame {fps:,.1f} "
           f"frames/s; batched LM {ours['frames_per_second']:,.0f} frames/s "
           f"({ours['frames_per_second'] / fps:,.0f}x)")
     print("    scipy mean/p99/max: " + "  ".join(
         f"{n} {e.mean():.4f}/{np.percentile(e, 99):.3f}/{e.max():.2f}" for n, e in errors.items()))
     print(f"    ours  mean/p99/max: {_summary([ours])}")
+    print("    p99 acceleration ratio per joint group, scipy: "
+          + _smooth_summary([smoothness(head, solved)]))
+    print("    p99 acceleration ratio per joint group, ours:  "
+          + _smooth_summary([smoothness(head, rebuilt)]))
 
 
 def main(argv: list[str] | None = None) -> int:

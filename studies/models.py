@@ -319,6 +319,7 @@ class Report(models.Model):
     directory = models.CharField(max_length=300, blank=True)
     error = models.TextField(blank=True)
     n_participants = models.PositiveIntegerField(default=0)
+    dispatched_at = models.DateTimeField(null=True, blank=True, help_text="When the broker took it.")
     created_at = models.DateTimeField(auto_now_add=True)
     finished_at = models.DateTimeField(null=True, blank=True)
 
@@ -384,6 +385,7 @@ class ResampleRun(models.Model):
     output = models.CharField(max_length=300, blank=True, help_text="BVH under MEDIA_ROOT.")
     report = models.JSONField(default=dict, blank=True)
     error = models.TextField(blank=True)
+    dispatched_at = models.DateTimeField(null=True, blank=True, help_text="When the broker took it.")
     updated_at = models.DateTimeField(auto_now=True)
 
     class Meta:
@@ -435,6 +437,7 @@ class StimulusJob(models.Model):
     status = models.CharField(max_length=10, choices=Status.choices, default=Status.QUEUED)
     attempts = models.PositiveSmallIntegerField(default=0)
     error = models.TextField(blank=True)
+    dispatched_at = models.DateTimeField(null=True, blank=True, help_text="When the broker took it.")
     updated_at = models.DateTimeField(auto_now=True)
 
     class Meta:

@@ -12,6 +12,7 @@ from __future__ import annotations
 import logging
 
 from celery import shared_task
+from celery.signals import worker_ready
 from django.db import DatabaseError, InterfaceError, OperationalError
 
 from studies.models import Report, ResampleRun, StimulusJob
@@ -80,3 +81,27 @@ def resample(run_id: int) -> str:
     for study in Study.objects.filter(groups__clips__metadata__run=run_id).distinct():
         runs_after_resample(study=study)
     return output
+
+
+REQUEUE_EVERY_S = 30.0
+
+
+def _requeue() -> None:
+    from studies.dispatch import requeue_pending
+
+    try:
+        counts = requeue_pending()
+    except Exception:  # a database hiccup must not stop the worker's timer
+        logger.exception("requeue_pending failed")
+        return
+    if any(counts.values()):
+        logger.info("requeued pending work: %s", counts)
+
+
+@worker_ready.connect
+def _requeue_periodically(sender=None, **_kwargs) -> None:
+    """Send what waited while the broker was down (see studies.dispatch), now and every 30 s."""
+    _requeue()
+    timer = getattr(sender, "timer", None)
+    if timer is not None:
+        timer.call_repeatedly(REQUEUE_EVERY_S, _requeue)

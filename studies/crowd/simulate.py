@@ -89,7 +89,12 @@ class CrowdConfig:
 
 @dataclass
 class CrowdSummary:
-    """What the crowd saw; ``as_dict()`` is the JSON the command prints."""
+    """What the crowd saw; ``as_dict()`` is the JSON the command prints.
+
+    ``abandoned`` counts everyone who left halfway, ``returned`` those of them who came back
+    and were resumed; ``turned_away`` those the server never admitted (study full or closed);
+    ``answers_created`` / ``answers_repeated`` the submissions acknowledged with 201 / 200.
+    """
 
     enrolled: int = 0
     completed: int = 0
@@ -166,14 +171,16 @@ class ApiClient:
             self._conn = None
 
 
-def planted_effect(groups: Sequence[str], labels: Sequence[str], *, spread: float = 2.0) -> dict:
-    """A per-group perceivability effect: logit shifts from ``+spread`` (first group) down to 0
-    (last), the same for every emotion (a main effect of group on accuracy).
+def planted_effect(groups: Sequence[str], labels: Sequence[str], *, spread: float = 2.0,
+                   top: float = 1.5) -> dict:
+    """A per-group perceivability effect: logit shifts from ``top`` (first group) down to
+    ``top - spread`` (last), the same for every emotion (a main effect of group on accuracy).
 
-    No group is pushed below the model's base perceivability, so diligent raters stay well
-    above chance everywhere and random clickers remain distinguishable from them.
+    The defaults (+1.5, ..., -0.5 on the model's base logit 1.2) keep every group's diligent
+    raters well above chance (about 67 % correct in the last group, 20 % by chance with five
+    labels), so random clickers stay distinguishable from them in every group.
     """
-    shifts = np.linspace(spread, 0.0, len(groups))
+    shifts = np.linspace(top, top - spread, len(groups))
     return {"accuracy": {(g, e): float(s) for g, s in zip(groups, shifts, strict=True) for e in labels}}
 
 

@@ -6,6 +6,7 @@ import numpy as np
 from django.db import transaction
 
 from studies.designs import RecordInfo, study1_sets, study2_records
+from studies.dispatch import enqueue_on_commit
 from studies.models import (
     Clip,
     Group,
@@ -178,7 +179,7 @@ def study2_build(
                 metadata={"run": run.pk, "slot": slot, "selection": selection, "size": list(size)},
             )
         if run.status != ResampleRun.Status.DONE:
-            transaction.on_commit(lambda pk=run.pk: resample.delay(pk))
+            enqueue_on_commit(resample, ResampleRun, run.pk)
     transaction.on_commit(lambda: runs_after_resample(study=study))
     return study
 

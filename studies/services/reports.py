@@ -6,9 +6,9 @@ import logging
 from pathlib import Path
 
 from django.conf import settings
-from django.db import transaction
 from django.utils import timezone
 
+from studies.dispatch import enqueue_on_commit
 from studies.models import Participant, Report, Study
 from studies.selectors import responses_frame
 
@@ -22,7 +22,7 @@ def report_request(*, study: Study, trigger: str = "manual") -> Report:
     from studies.tasks import build_report
 
     report = Report.objects.create(study=study, trigger=trigger)
-    transaction.on_commit(lambda: build_report.delay(report.pk))
+    enqueue_on_commit(build_report, Report, report.pk)
     return report
 
 

@@ -16,6 +16,7 @@ from django.conf import settings
 from django.db import transaction
 from django.utils import timezone
 
+from studies.dispatch import enqueue_on_commit, send
 from studies.models import Candidate, Clip, MotionRecord, ResampleRun, StimulusJob, Study
 
 __all__ = [
@@ -121,7 +122,7 @@ def jobs_enqueue(*, study: Study, include_failed: bool = True) -> int:
     )
     StimulusJob.objects.filter(pk__in=ids).update(status=StimulusJob.Status.QUEUED, error="")
     for pk in ids:
-        transaction.on_commit(lambda pk=pk: render_clip.delay(pk))
+        enqueue_on_commit(render_clip, StimulusJob, pk)
     return len(ids)
 
 
@@ -129,7 +130,7 @@ def job_retry(*, job: StimulusJob) -> None:
     from studies.tasks import render_clip
 
     StimulusJob.objects.filter(pk=job.pk).update(status=StimulusJob.Status.QUEUED, error="")
-    transaction.on_commit(lambda: render_clip.delay(job.pk))
+    enqueue_on_commit(render_clip, StimulusJob, job.pk)
 
 
 def study_generation_status(*, study: Study) -> dict[str, int]:
@@ -160,7 +161,7 @@ def resume_generation(*, study: Study) -> int:
         c.metadata["run"] for c in Clip.objects.filter(group__study=study, source=Clip.Source.RESAMPLED)
     }
     for run in ResampleRun.objects.filter(pk__in=run_ids).exclude(status=ResampleRun.Status.DONE):
-        resample.delay(run.pk)
+        send(resample, ResampleRun, run.pk)
     if run_ids:
         runs_after_resample(study=study)
     StimulusJob.objects.filter(clip__group__study=study, status=StimulusJob.Status.RUNNING).update(

@@ -20,15 +20,18 @@ body with one IK controller per chain of Figure 3 (:mod:`synthesis.chains`). Her
   without disturbing the targets. Each step is projected onto the joint-limit box (and
   swings are capped below a half turn), so the output never leaves the limits; angles at
   a limit that the targets push outwards are frozen for that step.
-- **Warm start, vectorised across frames** (:func:`solve_in_pelvis_frame`): the recording
-  is cut into segments solved side by side, frame ``k`` of every segment in one batch,
-  each posture warm-started from the solution of the frame before it, whose angles the
-  prior then pulls towards (least joint velocity); a segment's first frame starts from a
-  standing guess, its arms from a closed-form guess (the shoulder swung onto the elbow
-  target, twist and elbow bend pointing the forearm at the hand), so it finds the
-  recording's branch. A repair pass re-solves, in time order and warm-started, any frame
-  a chain missed; a last batched pass re-solves every frame from its chains' angles
-  smoothed in time, pulled towards them, which removes the jumps at segment joins.
+- **Vectorised across frames** (:func:`solve_in_pelvis_frame`): by default every frame
+  is solved in one batch from a closed-form start (the torso and legs standing, the arms
+  with the shoulder swung onto the elbow target and the twist and elbow bend pointing the
+  forearm at the hand), a start that moves continuously with the targets, so the solve
+  stays on the recording's branch. A repair pass re-solves, in time order and
+  warm-started from the frame before, any frame a chain missed; a last batched pass
+  re-solves every frame from its chains' angles smoothed in time (over a fixed span in
+  seconds, whatever the frame rate), pulled towards them in the null space of the
+  targets, so the redundant angles (clavicles, chest turn, knee swivel) move smoothly.
+  ``segment > 1`` instead cuts the recording into runs solved side by side, each
+  posture warm-started from the solution of the frame before; it was slower and its
+  joins, where a cold start meets a warm-started run, were the main source of jumps.
 
 Written by hand: scipy's ``least_squares`` solves one small problem per call, a hundred
 times slower here (``bench/bench_ik.py`` measures both), and no maintained numpy/scipy
@@ -145,7 +148,7 @@ def _place_pelvis(model: BodyModel, local: np.ndarray, positions: np.ndarray,
 def solve_ik(trajectories: Trajectories, skeleton: Skeleton, chain_map: ChainMap | None = None,
              *, limits: dict | str | None = None, reference: np.ndarray | None = None,
              initial: np.ndarray | None = None, segment: int | None = None,
-             max_iter: int = 30, first_iter: int = 100, tol: float | None = None,
+             max_iter: int = 30, first_iter: int = 30, tol: float | None = None,
              prior: float = 0.5) -> IKResult:
     """Full-body motion from target trajectories, one IK controller per chain.
 
@@ -168,12 +171,15 @@ def solve_ik(trajectories: Trajectories, skeleton: Skeleton, chain_map: ChainMap
         every frame (default: the neutral posture) and its chain angles, clipped to the
         limits, start each segment instead of the standing guess.
     segment : int, optional
-        Frames per warm-started run (:func:`solve_in_pelvis_frame`); default
-        ``clip(F // 64, 2, 16)``, so each batched solve holds at least ~64 postures.
+        Frames per warm-started run (:func:`solve_in_pelvis_frame`); default 1: every
+        frame starts from its closed-form guess in one batch, and the smoothing pass
+        carries the continuity (segment joins, where a cold start meets a warm-started
+        run, were the main source of jumps; one batch is also the fastest).
     max_iter, first_iter : int
         LM iterations at most per warm-started posture and per segment start.
     tol : float, optional, file unit
-        Target distance at which a posture is done; default 1e-4 leg lengths.
+        Target distance at which a posture is done; default 4e-4 leg lengths (0.035 cm
+        on the Bandai skeleton, a sixth of the 0.2 cm accuracy target).
     prior : float
         Gain of the standing-posture prior in the null space of the targets (0 to 1).
 
@@ -186,7 +192,6 @@ def solve_ik(trajectories: Trajectories, skeleton: Skeleton, chain_map: ChainMap
     _check_solver_options(segment, max_iter, first_iter, tol, prior)
     chain_map = detect_chain_map(skeleton) if chain_map is None else chain_map
     model = body_model(skeleton, chain_map, limits=limits, reference=reference)
-    n_frames = trajectories.n_frames
     if initial is not None:
         initial = np.asarray(initial, dtype=np.float64)
         if initial.shape != (skeleton.n_joints, 3, 3):
@@ -200,12 +205,13 @@ def solve_ik(trajectories: Trajectories, skeleton: Skeleton, chain_map: ChainMap
     targets = {name: np.einsum("fij,fj->fi", to_pelvis, trajectories.targets[name])
                for name in TARGET_ROLES}
     if segment is None:
-        segment = int(np.clip(n_frames // 64, 2, 16))
+        segment = 1
     solution = solve_in_pelvis_frame(
         model, targets, fixed=fixed, segment=segment, max_iter=max_iter,
-        first_iter=first_iter, tol=1e-4 * _leg_length(model) if tol is None else tol,
+        first_iter=first_iter, tol=4e-4 * _leg_length(model) if tol is None else tol,
         prior=prior, repair=5e-3 * _leg_length(model),
-        initial=None if initial is None else _chain_angles(model, initial))
+        initial=None if initial is None else _chain_angles(model, initial),
+        frame_rate=1.0 / trajectories.frame_time)
     local = solution.local
     root, translations = _place_pelvis(model, local, trajectories.root_positions, root_r)
     motion = motion_from_local_rotations(skeleton, local, root, trajectories.frame_time,

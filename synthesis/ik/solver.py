@@ -42,13 +42,18 @@ _SPHERES = {"shoulder_l": "elbow_l", "shoulder_r": "elbow_r"}
 # move a target by less than ~1 % of the chain length per radian (the upper arm's twist
 # when the elbow is straight) count as free, so the posture prior, not noise, sets them.
 _MIN_DAMPING = 1e-4
-# Dead zone of a sphere target, as a fraction of its radius: misses the clavicle can
-# absorb do not pull the torso.
+# Dead zone of a sphere target, as fractions of its radius: misses the clavicle can
+# absorb do not pull the torso. It is wider on the near side: a shoulder too close to
+# its elbow target is what the clavicle fixes easily (it raises the shoulder), while a
+# narrow near side makes a hanging arm's chest turn either way by the same angle (two
+# equally good twists, and the solve flips between them from frame to frame).
 _SPHERE_SLACK = 0.02
+_SPHERE_SLACK_NEAR = 0.08
 # A warm-started posture's prior pulls it towards its predecessor (least joint velocity)
 # and by this share towards standing, so it cannot drift far from a natural posture.
 _STANDING_SHARE = 0.1
 _STEP_TOL = 1e-2  # radians: a posture is settled when no angle moves more
+_STRAGGLER_ITER, _STRAGGLERS = 8, 0.02
 _MAX_SWING = np.radians(170.0)  # longest swing of a joint, whatever its box allows
 _JOINT_ROLES = {**TARGET_ROLES, "shoulder_l": "shoulder_l", "shoulder_r": "shoulder_r"}
 # Starting angles of the first frame (degrees, left side): standing with the arms down,
@@ -101,6 +106,11 @@ class ChainSolver:
         ``N_j A_j``, ``A_j^T`` and the rest offset of each path joint.
     moves : array of shape (S, T)
         1.0 where a controlled joint moves a target.
+    swing_cols, twist_cols : int arrays of shape (S, 3) and (S,)
+        Column of the angle vector holding each joint's swing ``(x, 0, z)`` and twist,
+        ``n`` (a zero column appended) where the joint has no such angle.
+    col_joint, col_kind : int arrays of shape (n,)
+        The controlled joint of each angle and its kind (0 ``x``, 1 ``z``, 2 twist).
     """
 
     names: tuple[str, ...]
@@ -123,6 +133,10 @@ class ChainSolver:
     axes_t: np.ndarray
     offsets: np.ndarray
     moves: np.ndarray
+    swing_cols: np.ndarray
+    twist_cols: np.ndarray
+    col_joint: np.ndarray
+    col_kind: np.ndarray
 
     @property
     def n(self) -> int:
@@ -216,7 +230,26 @@ def _group(parts: list[tuple[str, dict]]) -> ChainSolver:
         path_parent=first["path_parent"], path_spec=first["path_spec"],
         targets=tuple(p["targets"] for _, p in parts), target_path=first["target_path"],
         weights=first["weights"], dof_axes=first["dof_axes"], slices=first["slices"],
-        moves=first["moves"], **stack)
+        moves=first["moves"], **_angle_columns(first["dof_axes"], first["slices"]), **stack)
+
+
+def _angle_columns(dof_axes: tuple[tuple[int, ...], ...],
+                   slices: tuple[slice, ...]) -> dict[str, np.ndarray]:
+    """The gather indices of :class:`ChainSolver` (``swing_cols`` ... ``col_kind``)."""
+    n = slices[-1].stop
+    swing_cols = np.full((len(slices), 3), n)
+    twist_cols = np.full(len(slices), n)
+    col_joint, col_kind = np.zeros(n, dtype=int), np.zeros(n, dtype=int)
+    for s, (axes, sl) in enumerate(zip(dof_axes, slices, strict=True)):
+        for c, a in enumerate(axes):
+            col = sl.start + c
+            col_joint[col], col_kind[col] = s, a
+            if a == 2:
+                twist_cols[s] = col
+            else:
+                swing_cols[s, 0 if a == 0 else 2] = col
+    return dict(swing_cols=swing_cols, twist_cols=twist_cols, col_joint=col_joint,
+                col_kind=col_kind)
 
 
 def chain_solvers(model: BodyModel) -> list[ChainSolver]:
@@ -265,6 +298,18 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
 
 
+def _deviations(chain: ChainSolver, theta: np.ndarray, *, jacobian: bool):
+    """Deviation rotations (B, S, 3, 3) of angles (B, n), all joints at once, with the
+    swings (B, S, 3, 3) and their left Jacobians (None unless ``jacobian``)."""
+    padded = np.concatenate([theta, np.zeros((len(theta), 1))], axis=1)
+    swing_vec = padded[:, chain.swing_cols]  # (B, S, 3) = (x, 0, z)
+    if jacobian:
+        swing, jl = exp_and_left_jacobian(swing_vec)
+    else:
+        swing, jl = rotation_exp(swing_vec), None
+    return swing @ _rot_y(padded[:, chain.twist_cols]), swing, jl
+
+
 def _chain_fk(chain: ChainSolver, theta: np.ndarray, group: np.ndarray, base_r: np.ndarray,
               base_p: np.ndarray, fixed: np.ndarray, *, jacobian: bool):
     """Target positions (B, T, 3) of a batch of chain postures, and their Jacobian.
@@ -272,51 +317,41 @@ def _chain_fk(chain: ChainSolver, theta: np.ndarray, group: np.ndarray, base_r: 
     theta (B, n) angles, group (B,) index into the chain's groups, base_r (B, 3, 3) and
     base_p (B, 3) the base frame, fixed (B, P, 3, 3) local rotations of the path joints the
     chain does not move. The Jacobian has shape (B, T, 3, n); the deviations
-    (B, S, 3, 3) come third.
+    (B, S, 3, 3) come third. The rotations of all joints are computed in one batch, so
+    only the products down the path loop over joints (numpy call overhead, not
+    arithmetic, is the cost at these sizes).
     """
     b = len(theta)
     frames, axes_t, offsets = chain.frames[group], chain.axes_t[group], chain.offsets[group]
+    devs, swing, jl = _deviations(chain, theta, jacobian=jacobian)
+    n_joints = len(chain.slices)
     rot = [None] * len(chain.path_parent)
     pos = [None] * len(chain.path_parent)
-    saved = []
-    devs = np.empty((b, len(chain.slices), 3, 3))
+    joint_pos = np.empty((b, n_joints, 3))
+    joint_frame = np.empty((b, n_joints, 3, 3))
     for i, k in enumerate(chain.path_parent):
         parent_r = base_r if k < 0 else rot[k]
         parent_p = base_p if k < 0 else pos[k]
-        pos[i] = parent_p + np.einsum("bij,bj->bi", parent_r, offsets[:, i])
+        pos[i] = parent_p + (parent_r @ offsets[:, i, :, None])[..., 0]
         s = chain.path_spec[i]
         if s < 0:
             rot[i] = parent_r @ fixed[:, i]
             continue
-        full = np.zeros((b, 3))
-        full[:, list(chain.dof_axes[s])] = theta[:, chain.slices[s]]
-        swing_vec = np.zeros((b, 3))  # (x, 0, z)
-        swing_vec[:, 0], swing_vec[:, 2] = full[:, 0], full[:, 1]
-        if jacobian:
-            swing, jl = exp_and_left_jacobian(swing_vec)
-        else:
-            swing, jl = rotation_exp(swing_vec), None
-        dev = swing @ _rot_y(full[:, 2]) if 2 in chain.dof_axes[s] else swing
         frame = parent_r @ frames[:, i]
-        rot[i] = frame @ dev @ axes_t[:, i]
-        devs[:, s] = dev
-        saved.append((s, i, frame, swing, jl))
+        rot[i] = frame @ devs[:, s] @ axes_t[:, i]
+        joint_pos[:, s], joint_frame[:, s] = pos[i], frame
     target_pos = np.stack([pos[t] for t in chain.target_path], axis=1)
     if not jacobian:
         return target_pos, None, devs
-    jac = np.zeros((b, len(chain.target_path), 3, chain.n))
-    for s, i, frame, swing, jl in saved:
-        axes = chain.dof_axes[s]
-        omegas = []
-        if 0 in axes or 1 in axes:
-            jl = frame @ jl
-            omegas += [jl[:, :, 0 if a == 0 else 2] for a in axes if a != 2]
-        if 2 in axes:
-            omegas.append((frame @ swing)[:, :, 1])
-        lever = (target_pos - pos[i][:, None, :]) * chain.moves[s][None, :, None]
-        for c, omega in enumerate(omegas):
-            jac[:, :, :, chain.slices[s].start + c] = _cross(omega[:, None, :], lever)
-    return target_pos, jac, devs
+    # angular velocity of each angle: a swing's is the frame's left-Jacobian column (x or
+    # z), a twist's the bone axis of the swung frame
+    with_jl, with_swing = joint_frame @ jl, joint_frame @ swing
+    omega = np.stack([with_jl[..., :, 0], with_jl[..., :, 2], with_swing[..., :, 1]], axis=2)
+    omega = omega[:, chain.col_joint, chain.col_kind]  # (B, n, 3)
+    lever = ((target_pos[:, None] - joint_pos[:, chain.col_joint, None])
+             * chain.moves[chain.col_joint][None, :, :, None])  # (B, n, T, 3)
+    jac = _cross(omega[:, :, None, :], lever)
+    return target_pos, np.ascontiguousarray(jac.transpose(0, 2, 3, 1)), devs
 
 
 # --------------------------------------------------------------------------- solver
@@ -338,7 +373,7 @@ def _residual(chain: ChainSolver, target_pos: np.ndarray, goal: np.ndarray,
         unit = away / np.maximum(norm, 1e-12)
         short = radius[:, sphere, None] - norm
         # a dead zone: the clavicle (solved after the torso) absorbs small misses
-        slack = _SPHERE_SLACK * radius[:, sphere, None]
+        slack = np.where(short > 0, _SPHERE_SLACK_NEAR, _SPHERE_SLACK) * radius[:, sphere, None]
         outside = np.abs(short) > slack
         short = np.where(outside, short - np.sign(short) * slack, 0.0)
         diff = diff.copy()
@@ -429,8 +464,11 @@ def solve_postures(chain: ChainSolver, theta0: np.ndarray, group: np.ndarray,
     # target positions and Jacobian at the current angles, kept from the accepted trial
     cache_pos, cache_jac, _ = _chain_fk(chain, theta, group, base_r, base_p, fixed,
                                         jacobian=True)
-    for _ in range(max_iter):
-        if active.size == 0:
+    for it in range(max_iter):
+        # a few slow postures would cost whole iterations of overhead: past a few
+        # iterations, stop when at most 2 % of the batch is left (the caller repairs
+        # the postures that stay off target)
+        if active.size == 0 or (it >= _STRAGGLER_ITER and active.size <= _STRAGGLERS * b):
             break
         th, g = theta[active], group[active]
         pos_a, jac = cache_pos[active], cache_jac[active]
@@ -494,14 +532,8 @@ def _cap_swing(chain: ChainSolver, theta: np.ndarray) -> np.ndarray:
 
 def deviations_of(chain: ChainSolver, theta: np.ndarray, group: np.ndarray) -> np.ndarray:
     """Deviation rotations (B, S, 3, 3) of a chain's angles (B, n)."""
-    out = np.empty((len(theta), len(chain.slices), 3, 3))
-    for s, sl in enumerate(chain.slices):
-        full = np.zeros((len(theta), 3))
-        full[:, list(chain.dof_axes[s])] = theta[:, sl]
-        swing = rotation_exp(np.stack([full[:, 0], np.zeros(len(full)), full[:, 1]], axis=-1))
-        out[:, s] = swing @ _rot_y(full[:, 2])
-    del group
-    return out
+    del group  # the angle layout is the same for every group
+    return _deviations(chain, theta, jacobian=False)[0]
 
 
 # --------------------------------------------------------------------------- initial guess

@@ -23,11 +23,12 @@ from synthesis.ik.solver import (
 
 __all__ = ["PostureSolution", "solve_in_pelvis_frame"]
 
-# The smoothing pass (:func:`_smooth`): a median over this many frames drops isolated
-# outliers, then a Gaussian of this standard deviation (frames) spreads what remains of a
-# segment join; the re-solve restores the targets.
-_SMOOTH_MEDIAN = 5
-_SMOOTH_SIGMA = 2.0
+# The smoothing pass (:func:`_smooth`): a median over this long (seconds) drops isolated
+# outliers, then a Gaussian of this standard deviation (seconds) spreads what remains of a
+# segment join; the re-solve restores the targets. Both are set in time, not frames, so a
+# 200 fps recording is smoothed over the same span as a 30 fps one (5 and 2 frames there).
+_SMOOTH_MEDIAN = 5 / 30
+_SMOOTH_SIGMA = 2 / 30
 # Gain of the prior towards the smoothed angles in the re-solve.
 _SMOOTH_PRIOR = 0.5
 
@@ -174,32 +175,42 @@ def _repair(state: _State, threshold: float, *, max_iter: int) -> None:
     """Re-solve, in time order, every frame a chain missed by more than ``threshold``,
     warm-started from the frame before.
 
-    A segment's first frame starts from the standing guess, and for a posture far from
-    standing LM can settle in a wrong branch (an upper arm twisted the other way round,
-    pinned at its limits) that the rest of the segment inherits. The frame before the
-    segment is (nearly always) right and close, so starting from it finds the right
-    branch; a repaired frame then warm-starts the next one. A new solution is kept only
-    where it lowers the error.
+    A cold start far from standing can settle in a wrong branch (an upper arm twisted
+    the other way round, pinned at its limits). The frame before is (nearly always)
+    right and close, so starting from it finds the right branch; a repaired frame then
+    warm-starts the next one. The missed frames form runs of consecutive frames: the
+    k-th frame of every run is solved in one batch, so a file costs as many batched
+    solves as its longest run, not one per frame. A new solution is kept only where it
+    lowers the error.
     """
     for c, chain in enumerate(state.solvers):
         names = [t for names in chain.targets for t in names]
         worst = np.max([state.errors[t] for t in names], axis=0)
-        for f in np.flatnonzero(worst > threshold):
-            if f == 0:
-                continue
-            saved = (state.local[f].copy(), [th[f].copy() for th in state.theta],
-                     {t: e[f] for t, e in state.errors.items()})
-            later = tuple(range(c, len(state.solvers)) if c == 0 else (c,))
-            _solve_frames(state, np.array([f]), cold=False, max_iter=max_iter, chains=later)
-            if max(state.errors[t][f] for t in names) >= worst[f]:
-                state.local[f] = saved[0]
-                for th, old in zip(state.theta, saved[1], strict=True):
-                    th[f] = old
-                for t, value in saved[2].items():
-                    state.errors[t][f] = value
+        bad = np.flatnonzero(worst > threshold)
+        bad = bad[bad > 0]
+        if bad.size == 0:
+            continue
+        # position of each missed frame in its run of consecutive missed frames
+        run_start = np.concatenate([[True], np.diff(bad) > 1])
+        first = np.maximum.accumulate(np.where(run_start, np.arange(bad.size), 0))
+        rank = np.arange(bad.size) - first
+        later = tuple(range(c, len(state.solvers)) if c == 0 else (c,))
+        for k in range(int(rank.max()) + 1):
+            frames = bad[rank == k]
+            saved_local = state.local[frames].copy()
+            saved_theta = [th[frames].copy() for th in state.theta]
+            saved_errors = {t: e[frames].copy() for t, e in state.errors.items()}
+            _solve_frames(state, frames, cold=False, max_iter=max_iter, chains=later)
+            worse = np.max([state.errors[t][frames] for t in names], axis=0) >= worst[frames]
+            back = frames[worse]
+            state.local[back] = saved_local[worse]
+            for th, old in zip(state.theta, saved_theta, strict=True):
+                th[back] = old[worse]
+            for t, old in saved_errors.items():
+                state.errors[t][back] = old[worse]
 
 
-def _smooth(state: _State, *, max_iter: int) -> None:
+def _smooth(state: _State, *, max_iter: int, frame_rate: float) -> None:
     """Smooth every chain's angles in time and solve all frames again from them.
 
     Segments solved side by side join where a segment's first frame, started cold,
@@ -210,16 +221,25 @@ def _smooth(state: _State, *, max_iter: int) -> None:
     but smooth; one batched solve from them, its prior pulling towards them in the null
     space of the targets, reaches the targets again without bringing the jumps back.
     """
-    guide = [gaussian_filter1d(median_filter(th, size=(_SMOOTH_MEDIAN, 1, 1), mode="nearest"),
-                               _SMOOTH_SIGMA, axis=0, mode="nearest") for th in state.theta]
+    n_frames = len(state.local)
+    size = min(_median_size(frame_rate), n_frames - 1 + n_frames % 2)  # odd, <= F
+    sigma = _SMOOTH_SIGMA * frame_rate
+    guide = [gaussian_filter1d(median_filter(th, size=(size, 1, 1), mode="nearest"),
+                               sigma, axis=0, mode="nearest") for th in state.theta]
     _solve_frames(state, np.arange(len(state.local)), cold=False, max_iter=max_iter,
                   guide=guide)
+
+
+def _median_size(frame_rate: float) -> int:
+    """Odd number of frames of the smoothing median at ``frame_rate`` (frames/s)."""
+    return int(2 * round(_SMOOTH_MEDIAN * frame_rate / 2) + 1)
 
 
 def solve_in_pelvis_frame(model: BodyModel, targets: dict[str, np.ndarray], *,
                           fixed: np.ndarray, segment: int, max_iter: int, first_iter: int,
                           tol: float, prior: float, repair: float,
-                          initial: dict[str, np.ndarray] | None = None) -> PostureSolution:
+                          initial: dict[str, np.ndarray] | None = None,
+                          frame_rate: float = 30.0) -> PostureSolution:
     """Solve every chain over all frames, each posture warm-started from the previous one.
 
     Parameters
@@ -242,6 +262,8 @@ def solve_in_pelvis_frame(model: BodyModel, targets: dict[str, np.ndarray], *,
         warm-started from the frame before (:func:`_repair`).
     initial : dict of str to array of shape (n,), optional
         Angles of each chain that start every segment (default: the standing guess).
+    frame_rate : float, frames/s
+        Sets the smoothing pass's window (:data:`_SMOOTH_SIGMA`, in seconds).
 
     Notes
     -----
@@ -273,8 +295,8 @@ def solve_in_pelvis_frame(model: BodyModel, targets: dict[str, np.ndarray], *,
             _solve_frames(state, frames, cold=step == 0,
                           max_iter=first_iter if step == 0 else max_iter)
     _repair(state, repair, max_iter=first_iter)
-    if n_frames >= _SMOOTH_MEDIAN:
-        _smooth(state, max_iter=max_iter)
+    if n_frames >= 3:  # a short clip is smoothed over all its frames
+        _smooth(state, max_iter=max_iter, frame_rate=frame_rate)
     errors = {t: e for t, e in state.errors.items() if t in TARGET_ROLES}
     angles = {name: state.theta[c][:, g] for c, chain in enumerate(solvers)
               for g, name in enumerate(chain.names)}

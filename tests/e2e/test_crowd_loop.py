@@ -23,6 +23,8 @@ from django.db import connection
 from django.db.models import Count, Q
 
 from studies.codes import verify_code
+from studies.crowd import CrowdConfig, answer_key, crowd_run
+from studies.crowd.__main__ import main as crowd_main
 from studies.models import Clip, Participant, Report, Response, Study
 from studies.services.mturk import mturk_verify_results
 from studies.services.paper_studies import study2_build
@@ -39,8 +41,6 @@ from tests.support.processes import (
     wait_for,
 )
 from webapp.celery import app as celery_app
-
-pytestmark = [pytest.mark.django_db(transaction=True), pytest.mark.services]
 
 TARGET = 8
 # 3 groups x 8 completers (3 of whom leave halfway and come back) + 3 who leave for good; the
@@ -93,6 +93,8 @@ def _clips_ready(study: Study) -> bool:
     return len(clips) == 30 and all(c.is_ready for c in clips)
 
 
+@pytest.mark.services
+@pytest.mark.django_db(transaction=True)
 def test_study2_crowd_loop(stack, demo_database, tmp_path):  # noqa: F811 (fixture)
     started = time.monotonic()
     worker, serve, common = stack
@@ -162,3 +164,34 @@ def test_study2_crowd_loop(stack, demo_database, tmp_path):  # noqa: F811 (fixtu
     row = anova[(anova["dv"] == "accuracy") & (anova["source"] == "group")].iloc[0]
     assert row["p_unc"] < 0.05, anova
     print(f"crowd loop: {time.monotonic() - started:.0f} s in all, crowd {summary['seconds']} s")
+
+
+@pytest.mark.django_db(transaction=True)
+def test_crowd_against_the_live_server(live_server, make_live_study):
+    """The crowd itself, on any engine (no broker needed): roles, resumes, one row per answer."""
+    study = make_live_study(n_groups=2, n_clips=2, seconds=0.2, target_per_group=50)
+    config = CrowdConfig(participants=10, seed=3, time_scale=0.0, abandon_share=0.2, return_share=0.2,
+                         clicker_share=0.2, concurrency=5)
+    summary = crowd_run(base_url=live_server.url, slug=study.slug, key=answer_key(slug=study.slug),
+                        config=config)
+    assert summary.errors == []
+    assert (summary.enrolled, summary.completed, summary.abandoned, summary.returned) == (10, 8, 4, 2)
+    stored = Response.objects.filter(participant__study=study).count()
+    assert stored == summary.answers_created == 8 * 4 + 2 * 2
+    # time_scale 0: every answer beats its clip, except a returner's first one (that trial was
+    # served before they left, a second earlier).
+    assert summary.too_fast == summary.answers_created - summary.returned
+    assert len(summary.clickers) >= 1 and set(summary.clickers) <= set(summary.groups)
+    for worker_id, code in summary.codes.items():
+        assert verify_code(code, secret=study.code_secret, study_slug=study.slug,
+                           participant_token=summary.tokens[worker_id])
+    counts = sorted(Participant.objects.filter(study=study).values_list("group").annotate(n=Count("id")))
+    assert abs(counts[0][1] - counts[1][1]) <= 1
+
+
+@pytest.mark.django_db
+def test_crowd_command_reports_a_bad_study_in_one_line(capsys):
+    assert crowd_main(["--base-url", "http://127.0.0.1:9", "--study", "no-such-study",
+                       "--participants", "3"]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "no-such-study" in err

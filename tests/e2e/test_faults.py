@@ -145,10 +145,6 @@ def test_redis_restart_during_collection(make_stack):
              what="the report, built by the reconnected worker", procs=(stack.worker,))
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "bug: studies/services/reports.py report_request enqueues build_report.delay in an on_commit "
-    "callback that raises kombu OperationalError when Redis is down: the participant whose answer "
-    "completes the study gets HTTP 500 and the Report stays queued forever"))
 def test_study_reaching_its_target_while_redis_is_down(make_stack):
     """The last participant completes while Redis is down: no error, and the report is built later."""
     stack = make_stack(worker=True, target=4)
@@ -161,7 +157,7 @@ def test_study_reaching_its_target_while_redis_is_down(make_stack):
     assert stack.sql("SELECT status FROM studies_study WHERE slug = %s", stack.slug) == [("closed",)]
     stack.redis.start()
     assert summary["errors"] == [] and summary["completed"] == 8, summary["errors"]
-    wait_for(lambda: stack.sql("SELECT status FROM studies_report") == [("done",)], timeout=60,
+    wait_for(lambda: stack.sql("SELECT status FROM studies_report") == [("done",)], timeout=90,
              what="the report queued while Redis was down", procs=(stack.worker,))
 
 

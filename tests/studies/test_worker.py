@@ -22,6 +22,7 @@ from studies.models import Clip, StimulusJob
 from studies.services.paper_studies import demo_study_build, study1_build, study2_build
 from studies.services.stimuli import media_path
 from synthesis.encode import probe_video
+from tests.support.processes import celery_producer
 from webapp.celery import app as celery_app
 
 pytestmark = [pytest.mark.django_db(transaction=True), pytest.mark.services]
@@ -45,8 +46,8 @@ def _worker_env(redis_url: str) -> dict:
 @pytest.fixture
 def worker(redis_url, tmp_path):
     """Start ``celery worker`` (2 pool processes) on both queues; stop it afterwards."""
-    celery_app.conf.task_always_eager = False
-    celery_app.conf.broker_url = redis_url
+    producer = celery_producer(redis_url)
+    producer.__enter__()
     celery_app.control.purge()
     log = open(tmp_path / "worker.log", "w")  # noqa: SIM115
     proc = subprocess.Popen(
@@ -65,7 +66,7 @@ def worker(redis_url, tmp_path):
     except subprocess.TimeoutExpired:
         os.killpg(proc.pid, signal.SIGKILL)
     log.close()
-    celery_app.conf.task_always_eager = True
+    producer.__exit__(None, None, None)
 
 
 def _wait(predicate, *, timeout: float, worker=None, what: str = "") -> None:

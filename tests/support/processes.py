@@ -247,6 +247,9 @@ def celery_producer(url: str) -> Iterator[None]:
         if app._pool is not None:
             app._pool.force_close_all()
             app._pool = None
+        # The producer pool wraps the connection pool: drop it too, or the next publish
+        # acquires from the closed one ("Acquire on closed pool").
+        app.amqp._producer_pool = None
 
     saved_env, saved_eager = os.environ.get("CELERY_BROKER_URL"), app.conf.task_always_eager
     os.environ["CELERY_BROKER_URL"] = url

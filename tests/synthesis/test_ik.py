@@ -102,37 +102,66 @@ def test_output_is_a_bvh_of_the_same_skeleton(bandai_motions, bandai_reconstruct
     np.testing.assert_allclose(forward_kinematics(again), forward_kinematics(motion), atol=2e-3)
 
 
+def _p99_accelerations(motion):
+    """99th percentile over frames of each joint's |second difference|, (J,), cm/frame^2."""
+    positions = forward_kinematics(motion)
+    return np.percentile(np.linalg.norm(np.diff(positions, 2, axis=0), axis=-1), 99, axis=0)
+
+
 def test_knee_swivel_is_smooth_in_time(bandai_motions, bandai_reconstructions):
-    """The knee is not a target: warm starts and the least-velocity prior place it. Its
-    accelerations stay those of the recording on every file (p99 within 1.5 times, plus
-    0.2 cm per frame squared). (The trunk and the shoulders are not yet this smooth: see
-    the report of bench/bench_ik.py.)"""
+    """The knee is not a target: the closed-form start, the posture prior and the
+    smoothing pass place it. Its accelerations stay those of the recording on every
+    file (p99 within 1.5 times, plus 0.05 cm per frame squared)."""
     for name, (rebuilt, _) in bandai_reconstructions.items():
-        original = forward_kinematics(bandai_motions[name])
-        positions = forward_kinematics(rebuilt)
-        sk = rebuilt.skeleton
+        acc_a = _p99_accelerations(bandai_motions[name])
+        acc_b = _p99_accelerations(rebuilt)
         for joint in ("LowerLeg_L", "LowerLeg_R"):
-            j = sk.index(joint)
-            acc_a = np.linalg.norm(np.diff(original[:, j], 2, axis=0), axis=1)
-            acc_b = np.linalg.norm(np.diff(positions[:, j], 2, axis=0), axis=1)
-            assert np.percentile(acc_b, 99) < 1.5 * np.percentile(acc_a, 99) + 0.2, \
-                (name, joint)
+            j = rebuilt.skeleton.index(joint)
+            assert acc_b[j] < 1.5 * acc_a[j] + 0.05, (name, joint, acc_b[j], acc_a[j])
 
 
-def test_every_joint_has_no_segment_join_jumps(bandai_motions, bandai_reconstructions):
-    """Every joint, not only the targets: the p99 of the reconstructed frame-to-frame
-    acceleration stays within 10 times the recording's plus 0.25 cm per frame squared on
-    every file. (Before the closed-form arm starts and the smoothing pass, guide_normal's
-    right upper arm reached 14 cm/frame^2 against 0.12; the goal of 2x is not met yet on
-    every file, see the report of bench/bench_ik.py.)"""
+def test_every_joint_is_as_smooth_as_the_recording(bandai_motions, bandai_reconstructions):
+    """Every joint, not only the targets. The goal: the p99 of the reconstructed
+    frame-to-frame acceleration within twice the recording's plus 0.05 cm per frame
+    squared. Met on 16 of the 20 files (the figure bench/bench_ik.py prints); on the
+    others (bye_angry and guide_angry: the right clavicle takes the straight arm's wave
+    in two ways; guide_happy: the toes ride on the shin, the ankle is outside the chains;
+    bow_happy: the chest) every joint stays within 10 times plus 0.25. (Before the
+    one-batch closed-form start, the frame-rate-scaled smoothing and the near-side
+    sphere slack, 13 files met the goal; before the closed-form arm starts, guide_normal's
+    right upper arm reached 14 cm/frame^2 against 0.12.)"""
+    meeting = []
     for name, (rebuilt, _) in bandai_reconstructions.items():
-        original = forward_kinematics(bandai_motions[name])
-        positions = forward_kinematics(rebuilt)
-        acc_a = np.percentile(np.linalg.norm(np.diff(original, 2, axis=0), axis=-1), 99, axis=0)
-        acc_b = np.percentile(np.linalg.norm(np.diff(positions, 2, axis=0), axis=-1), 99, axis=0)
+        acc_a = _p99_accelerations(bandai_motions[name])
+        acc_b = _p99_accelerations(rebuilt)
         worst = int(np.argmax(acc_b - 10 * acc_a))
         assert np.all(acc_b < 10 * acc_a + 0.25), \
             (name, rebuilt.skeleton.names[worst], acc_b[worst], acc_a[worst])
+        if np.all(acc_b <= 2 * acc_a + 0.05):
+            meeting.append(name)
+    assert len(meeting) >= 16, sorted(set(bandai_reconstructions) - set(meeting))
+
+
+@pytest.mark.parametrize("action, emotions", [("walk", ("happiness", "sadness")),
+                                              ("wave", ("sadness", "stress")),
+                                              ("bow", ("stress", "neutral")),
+                                              ("pick", ("neutral", "relaxedness"))])
+def test_demo_actor_at_200_fps_is_as_smooth_as_its_recording(action, emotions):
+    """The demo actor at its own 200 fps: every joint's p99 acceleration within twice
+    the clip's plus 0.05 cm per frame squared. (With segment-joined warm starts the chest
+    turned +-9 degrees either way between segments with the arms hanging: bow and pick
+    reached 20 to 30 times the bound.)"""
+    from synthesis.demo_actor import generate_clip
+
+    for emotion in emotions:
+        motion = generate_clip(action, emotion, rng=0)
+        rebuilt, report = reconstruct(motion)
+        for target in TARGET_NAMES:
+            assert report["targets"][target]["p99"] < 1.0, (action, emotion, target)
+        acc_a, acc_b = _p99_accelerations(motion), _p99_accelerations(rebuilt)
+        worst = int(np.argmax(acc_b - 2 * acc_a))
+        assert np.all(acc_b <= 2 * acc_a + 0.05), \
+            (action, emotion, motion.skeleton.names[worst], acc_b[worst], acc_a[worst])
 
 
 def test_demo_actor_is_reconstructed_from_its_own_trajectories():
