@@ -242,6 +242,8 @@ class Participant(models.Model):
                 condition=Q(age__isnull=True) | Q(age__gte=18, age__lte=120), name="participant_age_range"
             ),
         ]
+        # Enrolment counts slots and marks idle participants abandoned by these columns.
+        indexes = [models.Index(fields=["study", "status", "last_activity_at"], name="participant_activity")]
 
     def __str__(self) -> str:
         return self.worker_id or self.prolific_pid or f"participant {self.pk}"

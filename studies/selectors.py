@@ -18,7 +18,8 @@ __all__ = ["EXPORT_COLUMNS", "response_rows", "write_responses_csv", "responses_
 EXPORT_COLUMNS = [*REQUIRED_COLUMNS, "too_fast", "participant_status"]
 
 
-def response_rows(*, study: Study, include_excluded: bool = True) -> Iterator[dict]:
+def response_rows(*, study: Study, include_excluded: bool = True,
+                  completed_only: bool = False) -> Iterator[dict]:
     """Yield one dict per response of ``study`` (one query, streamed)."""
     qs = (
         Response.objects.filter(participant__study=study)
@@ -27,6 +28,8 @@ def response_rows(*, study: Study, include_excluded: bool = True) -> Iterator[di
     )
     if not include_excluded:
         qs = qs.exclude(participant__status=Participant.Status.EXCLUDED)
+    if completed_only:
+        qs = qs.filter(participant__status=Participant.Status.COMPLETED)
     for r in qs.iterator(chunk_size=2000):
         p = r.participant
         yield {
@@ -65,13 +68,12 @@ def write_responses_csv(out: IO[str], *, study: Study, include_excluded: bool = 
     return n
 
 
-def responses_frame(*, study: Study, include_excluded: bool = False):
+def responses_frame(*, study: Study, include_excluded: bool = False, completed_only: bool = False):
     """Return the tidy export as a pandas DataFrame (the analysis library's input)."""
     import pandas as pd
 
-    return pd.DataFrame(
-        list(response_rows(study=study, include_excluded=include_excluded)), columns=EXPORT_COLUMNS
-    )
+    rows = response_rows(study=study, include_excluded=include_excluded, completed_only=completed_only)
+    return pd.DataFrame(list(rows), columns=EXPORT_COLUMNS)
 
 
 def study_progress(*, study: Study) -> list[dict]:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 from dataclasses import dataclass
+from datetime import timedelta
 
 import numpy as np
 from django.db import IntegrityError, transaction
@@ -27,6 +28,7 @@ __all__ = [
 ]
 
 OCCUPYING = (Participant.Status.ACTIVE, Participant.Status.COMPLETED)
+ACTIVITY_RESOLUTION = timedelta(seconds=30)
 
 
 @dataclass(frozen=True)
@@ -222,7 +224,12 @@ def participant_next_trial(*, participant: Participant) -> Trial | None:
         from studies.services.studies import participant_complete
 
         participant_complete(participant=participant)
-    elif participant.status in (Participant.Status.ACTIVE, Participant.Status.ABANDONED):
+    elif participant.status == Participant.Status.ABANDONED or (
+        participant.status == Participant.Status.ACTIVE
+        and now - participant.last_activity_at > ACTIVITY_RESOLUTION
+    ):
+        # Activity only matters at the scale of the abandonment timeout: skip the write on
+        # most requests (a crowd's GET next would otherwise write twice every time).
         Participant.objects.filter(pk=participant.pk).update(
             last_activity_at=now, status=Participant.Status.ACTIVE
         )

@@ -35,7 +35,7 @@ def report_build(*, report: Report) -> Report:
     report.save(update_fields=["status"])
     study = report.study
     try:
-        frame = responses_frame(study=study, include_excluded=False)
+        frame = responses_frame(study=study, completed_only=True)  # abandoned sessions are partial
         result = run_analysis(frame, between="group", labels=list(study.emotion_labels))
         rel = Path("reports") / study.slug / f"report-{report.pk}"
         outdir = Path(settings.MEDIA_ROOT) / rel

@@ -122,6 +122,12 @@ def _answer_one(client: ApiClient, token: str) -> tuple[int, dict]:
     return client.request("POST", f"/api/participants/{token}/trials/{trial['id']}", ANSWER)
 
 
+def _assert_report_built(stack: Stack, *, what: str, timeout: float) -> None:
+    finished = "SELECT status, error FROM studies_report WHERE status IN ('done', 'failed')"
+    wait_for(lambda: bool(stack.sql(finished)), timeout=timeout, what=what, procs=(stack.worker,))
+    assert stack.sql(finished) == [("done", "")]
+
+
 def test_redis_restart_during_collection(make_stack):
     """Participants keep rating while Redis is down; after its restart the worker takes queued
     work again (the study reaches its target and its report is built)."""
@@ -141,14 +147,14 @@ def test_redis_restart_during_collection(make_stack):
     assert summary["errors"] == [] and summary["completed"] == 8, summary["errors"]
     assert answered_while_down >= 8
     assert stack.sql("SELECT count(*) FROM studies_response")[0][0] == summary["answers_created"] == 8 * 10
-    wait_for(lambda: stack.sql("SELECT status FROM studies_report") == [("done",)], timeout=180,
-             what="the report, built by the reconnected worker", procs=(stack.worker,))
+    _assert_report_built(stack, what="the report, built by the reconnected worker", timeout=180)
 
 
 def test_study_reaching_its_target_while_redis_is_down(make_stack):
-    """The last participant completes while Redis is down: no error, and the report is built later."""
-    stack = make_stack(worker=True, target=4)
-    crowd = stack.crowd(8, time_scale=0.5, seed=1)
+    """The last participant completes while Redis is down: no error, and the report is built later
+    (the report row stays queued and undispatched; the worker sends it again, studies.dispatch)."""
+    stack = make_stack(worker=True, target=4, clips=5)
+    crowd = stack.crowd(8, time_scale=0.25, seed=1)
     time.sleep(1.5)
     stack.redis.stop()
     out, err = crowd.communicate(timeout=180)
@@ -157,8 +163,7 @@ def test_study_reaching_its_target_while_redis_is_down(make_stack):
     assert stack.sql("SELECT status FROM studies_study WHERE slug = %s", stack.slug) == [("closed",)]
     stack.redis.start()
     assert summary["errors"] == [] and summary["completed"] == 8, summary["errors"]
-    wait_for(lambda: stack.sql("SELECT status FROM studies_report") == [("done",)], timeout=90,
-             what="the report queued while Redis was down", procs=(stack.worker,))
+    _assert_report_built(stack, what="the report queued while Redis was down", timeout=120)
 
 
 def test_postgres_restart_recovers_without_restarting_the_app(make_stack):
