@@ -47,9 +47,15 @@ def requeue_pending() -> dict[str, int]:
     from studies.tasks import build_report, render_clip, resample
 
     counts = {}
-    for name, model, task in (("reports", Report, build_report), ("clips", StimulusJob, render_clip),
-                              ("resampling", ResampleRun, resample)):
-        ids = list(model.objects.filter(status=model.Status.QUEUED, dispatched_at__isnull=True)
-                   .values_list("pk", flat=True))
+    for name, model, task in (
+        ("reports", Report, build_report),
+        ("clips", StimulusJob, render_clip),
+        ("resampling", ResampleRun, resample),
+    ):
+        ids = list(
+            model.objects.filter(status=model.Status.QUEUED, dispatched_at__isnull=True).values_list(
+                "pk", flat=True
+            )
+        )
         counts[name] = sum(send(task, model, pk) for pk in ids)
     return counts

@@ -18,8 +18,9 @@ __all__ = ["EXPORT_COLUMNS", "response_rows", "write_responses_csv", "responses_
 EXPORT_COLUMNS = [*REQUIRED_COLUMNS, "too_fast", "participant_status"]
 
 
-def response_rows(*, study: Study, include_excluded: bool = True,
-                  completed_only: bool = False) -> Iterator[dict]:
+def response_rows(
+    *, study: Study, include_excluded: bool = True, completed_only: bool = False
+) -> Iterator[dict]:
     """Yield one dict per response of ``study`` (one query, streamed)."""
     qs = (
         Response.objects.filter(participant__study=study)

@@ -24,8 +24,19 @@ from synthesis.render import Figure, RenderStyle, figure_from_motion, fit_figure
 from synthesis.skeleton import Motion
 
 __all__ = [
-    "RESAMPLE_VERSION", "SOURCES", "in_place", "load", "source_motion", "segment", "framing_for", "render",
-    "probe", "features", "observed_features", "score", "resample_candidates",
+    "RESAMPLE_VERSION",
+    "SOURCES",
+    "in_place",
+    "load",
+    "source_motion",
+    "segment",
+    "framing_for",
+    "render",
+    "probe",
+    "features",
+    "observed_features",
+    "score",
+    "resample_candidates",
 ]
 
 RESAMPLE_VERSION = "2"  # bump when the re-sampling changes, so keyed outputs are regenerated
@@ -52,8 +63,9 @@ def segment(motion: Motion, start: int, n_frames: int) -> Motion:
     """Return frames ``start .. start + n_frames - 1`` of ``motion``."""
     if not (0 <= start and n_frames >= 2 and start + n_frames <= motion.n_frames):
         raise ValueError(
-            f"segment [{start}, {start + n_frames}) is outside the motion's {motion.n_frames} frames")
-    return Motion(motion.skeleton, motion.frame_time, motion.values[start:start + n_frames])
+            f"segment [{start}, {start + n_frames}) is outside the motion's {motion.n_frames} frames"
+        )
+    return Motion(motion.skeleton, motion.frame_time, motion.values[start : start + n_frames])
 
 
 def _style(size: Sequence[int]) -> RenderStyle:
@@ -106,13 +118,20 @@ def framing_for(motions: Iterable[Motion], *, style: str = "stick", size: Sequen
     return dataclasses.asdict(fit_figure_framing(figures, style=_style(size)))
 
 
-def render(motion: Motion, out: str | os.PathLike, *, style: str = "stick",
-           framing: Mapping | None = None, size: Sequence[int] = (640, 480),
-           poster: str | os.PathLike | None = None) -> dict:
+def render(
+    motion: Motion,
+    out: str | os.PathLike,
+    *,
+    style: str = "stick",
+    framing: Mapping | None = None,
+    size: Sequence[int] = (640, 480),
+    poster: str | os.PathLike | None = None,
+) -> dict:
     """Render ``motion`` to ``out`` (.webm, atomically) with a poster; return the renditions."""
     camera = Framing(**framing) if framing else None
-    result = render_motion(_figure(motion), Path(out), representation=style, camera=camera,
-                           style=_style(size), poster=poster)
+    result = render_motion(
+        _figure(motion), Path(out), representation=style, camera=camera, style=_style(size), poster=poster
+    )
     return {kind: str(path) for kind, path in result.renditions.items()}
 
 
@@ -124,8 +143,14 @@ def probe(path: str | os.PathLike) -> dict:
 def _points(motion: Motion) -> dict[str, np.ndarray]:
     figure = figure_from_motion(motion)
     eff = figure.effectors
-    return {"pelvis": eff["pelvis"], "head": eff["head"], "hand_l": eff["hand_l"],
-            "hand_r": eff["hand_r"], "foot_l": eff["ankle_l"], "foot_r": eff["ankle_r"]}
+    return {
+        "pelvis": eff["pelvis"],
+        "head": eff["head"],
+        "hand_l": eff["hand_l"],
+        "hand_r": eff["hand_r"],
+        "foot_l": eff["ankle_l"],
+        "foot_r": eff["ankle_r"],
+    }
 
 
 def features(motion: Motion) -> np.ndarray:
@@ -146,9 +171,17 @@ def score(candidate_features: np.ndarray, observed: Mapping[str, np.ndarray], *,
     return expressiveness_scores(candidate_features, observed, emotion=emotion)
 
 
-def resample_candidates(paths: Sequence[str | os.PathLike], out_dir: str | os.PathLike, *,
-                        n_frames: int, seed: int, n_candidates: int = 8, seconds: float = 8.0,
-                        video_fps: float = 30.0, lowpass_hz: float | None = 6.0) -> dict:
+def resample_candidates(
+    paths: Sequence[str | os.PathLike],
+    out_dir: str | os.PathLike,
+    *,
+    n_frames: int,
+    seed: int,
+    n_candidates: int = 8,
+    seconds: float = 8.0,
+    video_fps: float = 30.0,
+    lowpass_hz: float | None = 6.0,
+) -> dict:
     """Re-sample one emotion into a long sequence and write candidate segments as BVH.
 
     The four LGB processes generate ``n_frames`` frames of new trajectories (section
@@ -194,8 +227,14 @@ def resample_candidates(paths: Sequence[str | os.PathLike], out_dir: str | os.Pa
         motion = solve_ik_like(window, motions[0], chain_maps[0]).motion
         name = f"candidate-{i:02d}.bvh"
         write_bvh(motion, out_dir / name)
-        candidates.append({"file": name, "start_frame": int(start), "n_frames": length,
-                           "features": features(motion).tolist()})
+        candidates.append(
+            {
+                "file": name,
+                "start_frame": int(start),
+                "n_frames": length,
+                "features": features(motion).tolist(),
+            }
+        )
     return {"candidates": candidates, "report": _json_ready(resampled.report(inputs))}
 
 

@@ -60,13 +60,18 @@ def _clip(
     )
 
 
-def _mocap_clip(group: Group, rec: MotionRecord, *, name: str, style: str, size: tuple[int, int],
-                framing: dict) -> Clip:
+def _mocap_clip(
+    group: Group, rec: MotionRecord, *, name: str, style: str, size: tuple[int, int], framing: dict
+) -> Clip:
     """A clip showing a recording as captured, with its generation job."""
-    clip = _clip(group, name=name, emotion=rec.emotion, record=rec, source=Clip.Source.MOCAP,
-                 representation=style)
-    StimulusJob.objects.create(clip=clip, record=rec, params={
-        "source": "mocap", "style": style, "size": list(size), "framing": framing})
+    clip = _clip(
+        group, name=name, emotion=rec.emotion, record=rec, source=Clip.Source.MOCAP, representation=style
+    )
+    StimulusJob.objects.create(
+        clip=clip,
+        record=rec,
+        params={"source": "mocap", "style": style, "size": list(size), "framing": framing},
+    )
     return clip
 
 
@@ -107,8 +112,14 @@ def study1_build(
             order += 1
             for info in chosen:
                 rec = records[info.id]
-                _mocap_clip(group, rec, name=f"{rec.actor} {rec.action} {rec.emotion} ({style})",
-                            style=style, size=size, framing=framings[style])
+                _mocap_clip(
+                    group,
+                    rec,
+                    name=f"{rec.actor} {rec.action} {rec.emotion} ({style})",
+                    style=style,
+                    size=size,
+                    framing=framings[style],
+                )
     jobs_enqueue(study=study)
     return study
 
@@ -280,7 +291,13 @@ def demo_study_build(
         framing = _framing(motions, style, size)
         group = Group.objects.create(study=study, name=label, order=order)
         for rec in chosen:
-            _mocap_clip(group, rec, name=f"{rec.action} {rec.emotion} ({style})", style=style,
-                        size=size, framing=framing)
+            _mocap_clip(
+                group,
+                rec,
+                name=f"{rec.action} {rec.emotion} ({style})",
+                style=style,
+                size=size,
+                framing=framing,
+            )
     jobs_enqueue(study=study)
     return study

@@ -137,8 +137,9 @@ def _render_previews(run: ResampleRun) -> None:
         rel = Path("candidates") / f"{file_sha256(media_path(cand.file))}.webm"
         if not media_path(rel).exists():
             media_path(rel).parent.mkdir(parents=True, exist_ok=True)
-            stimulus.render(stimulus.load(media_path(cand.file)), media_path(rel), style="stick",
-                            size=PREVIEW_SIZE)
+            stimulus.render(
+                stimulus.load(media_path(cand.file)), media_path(rel), style="stick", size=PREVIEW_SIZE
+            )
         Candidate.objects.filter(pk=cand.pk).update(preview=str(rel))
 
 

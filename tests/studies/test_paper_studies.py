@@ -55,7 +55,10 @@ def test_study2_has_three_sources_of_ten_clips(demo_database, django_capture_on_
         best = sorted(run.candidates.all(), key=lambda c: -c.expressiveness)[:2]
         assert set(selected) == set(best)  # the automatic ranking
     assert {c.job.candidate_id for c in groups["re-sampled"]} == set(
-        Candidate.objects.filter(selected=True).values_list("pk", flat=True))
-    framings = {tuple(sorted(c.job.params["framing"].items())) for c in Clip.objects.filter(group__study=study)}
+        Candidate.objects.filter(selected=True).values_list("pk", flat=True)
+    )
+    framings = {
+        tuple(sorted(c.job.params["framing"].items())) for c in Clip.objects.filter(group__study=study)
+    }
     assert len(framings) == 1  # one scale for all 30 clips
     study_launch(study=study)

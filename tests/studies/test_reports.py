@@ -22,19 +22,34 @@ def crowd(study, n, *, rng, accuracy_by_group):
     """Enrol ``n`` participants who answer correctly with a group-dependent probability."""
     labels = study.emotion_labels
     for i in range(n):
-        p, _ = participant_enrol(study=study, platform_ids=PlatformIds(worker_id=f"W{i}"), consent=True,
-                                 age=int(rng.integers(18, 70)), gender=["female", "male"][i % 2])
+        p, _ = participant_enrol(
+            study=study,
+            platform_ids=PlatformIds(worker_id=f"W{i}"),
+            consent=True,
+            age=int(rng.integers(18, 70)),
+            gender=["female", "male"][i % 2],
+        )
         p_correct = accuracy_by_group[p.group.name]
         while (trial := participant_next_trial(participant=p)) is not None:
             Trial.objects.filter(pk=trial.pk).update(served_at=timezone.now() - timedelta(seconds=5))
             truth = trial.clip.intended_emotion
             chosen = truth if rng.random() < p_correct else labels[int(rng.integers(len(labels)))]
-            response_submit(participant=p, trial_id=trial.pk, data={
-                "emotion": chosen, "valence": int(rng.integers(1, 8)), "arousal": int(rng.integers(1, 8)),
-                "response_ms": int(rng.integers(800, 4000)), "watched_to_end": True})
+            response_submit(
+                participant=p,
+                trial_id=trial.pk,
+                data={
+                    "emotion": chosen,
+                    "valence": int(rng.integers(1, 8)),
+                    "arousal": int(rng.integers(1, 8)),
+                    "response_ms": int(rng.integers(800, 4000)),
+                    "watched_to_end": True,
+                },
+            )
 
 
-def test_report_is_built_when_the_study_reaches_its_target(make_live_study, django_capture_on_commit_callbacks):
+def test_report_is_built_when_the_study_reaches_its_target(
+    make_live_study, django_capture_on_commit_callbacks
+):
     study = make_live_study(n_groups=2, n_clips=5, target_per_group=8)
     rng = np.random.default_rng(7)
     with django_capture_on_commit_callbacks(execute=True):

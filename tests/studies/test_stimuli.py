@@ -105,20 +105,29 @@ def _zip(files: dict[str, bytes]) -> io.BytesIO:
 def test_zip_import_accepts_bvh_with_labels(demo_db_folder):
     bvh = next(demo_db_folder.glob("*.bvh"))
     labels = f"file,actor,emotion,action,repetition\nsub/{bvh.name},a,happiness,walk,1\n"
-    db = motion_database_import_zip(name="zipped", archive=_zip({f"sub/{bvh.name}": bvh.read_bytes(),
-                                                                 "labels.csv": labels.encode()}))
+    db = motion_database_import_zip(
+        name="zipped", archive=_zip({f"sub/{bvh.name}": bvh.read_bytes(), "labels.csv": labels.encode()})
+    )
     assert db.records.count() == 1
     assert media_path(db.records.get().file).resolve().is_relative_to(settings.MEDIA_ROOT)
 
 
-@pytest.mark.parametrize("files,match", [
-    ({"../evil.bvh": b"x", "labels.csv": b"file,actor,emotion,action,repetition\n"}, "outside"),
-    ({"/abs.bvh": b"x", "labels.csv": b""}, "outside"),
-    ({"a.exe": b"MZ", "labels.csv": b""}, "not a BVH"),
-    ({"a.bvh": b"HIERARCHY\nROOT x\n{", "labels.csv": b"file,actor,emotion,action,repetition\na.bvh,a,b,c,1\n"},
-     "line"),
-    ({"a.bvh": b"x"}, "no labels.csv"),
-])
+@pytest.mark.parametrize(
+    "files,match",
+    [
+        ({"../evil.bvh": b"x", "labels.csv": b"file,actor,emotion,action,repetition\n"}, "outside"),
+        ({"/abs.bvh": b"x", "labels.csv": b""}, "outside"),
+        ({"a.exe": b"MZ", "labels.csv": b""}, "not a BVH"),
+        (
+            {
+                "a.bvh": b"HIERARCHY\nROOT x\n{",
+                "labels.csv": b"file,actor,emotion,action,repetition\na.bvh,a,b,c,1\n",
+            },
+            "line",
+        ),
+        ({"a.bvh": b"x"}, "no labels.csv"),
+    ],
+)
 def test_zip_import_refuses_hostile_or_broken_archives(files, match):
     with pytest.raises(ValueError, match=match):
         motion_database_import_zip(name="bad", archive=_zip(files))

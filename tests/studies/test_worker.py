@@ -31,12 +31,19 @@ SMALL = (160, 120)
 
 
 def _worker_env(redis_url: str) -> dict:
-    env = {**os.environ, "DJANGO_SETTINGS_MODULE": "webapp.settings.test", "CELERY_BROKER_URL": redis_url,
-           "KINOPSIS_TEST_MEDIA_ROOT": str(settings.MEDIA_ROOT), "PYTHONPATH": str(ROOT)}
+    env = {
+        **os.environ,
+        "DJANGO_SETTINGS_MODULE": "webapp.settings.test",
+        "CELERY_BROKER_URL": redis_url,
+        "KINOPSIS_TEST_MEDIA_ROOT": str(settings.MEDIA_ROOT),
+        "PYTHONPATH": str(ROOT),
+    }
     db = connection.settings_dict
     if connection.vendor == "postgresql":
-        env["DATABASE_URL"] = (f"postgres://{db['USER'] or 'postgres'}@{db['HOST'] or '127.0.0.1'}:"
-                               f"{db['PORT'] or 5432}/{db['NAME']}")
+        env["DATABASE_URL"] = (
+            f"postgres://{db['USER'] or 'postgres'}@{db['HOST'] or '127.0.0.1'}:"
+            f"{db['PORT'] or 5432}/{db['NAME']}"
+        )
     else:
         env.pop("DATABASE_URL", None)
         env["KINOPSIS_SQLITE_PATH"] = db["NAME"]
@@ -51,9 +58,32 @@ def worker(redis_url, tmp_path):
     celery_app.control.purge()
     log = open(tmp_path / "worker.log", "w")  # noqa: SIM115
     proc = subprocess.Popen(
-        [sys.executable, "-m", "celery", "-A", "webapp", "worker", "-Q", "default,synthesis", "-c", "2",
-         "--pool", "prefork", "-l", "INFO", "--without-gossip", "--without-mingle", "-n", f"test-{os.getpid()}@%h"],
-        cwd=ROOT, env=_worker_env(redis_url), stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+        [
+            sys.executable,
+            "-m",
+            "celery",
+            "-A",
+            "webapp",
+            "worker",
+            "-Q",
+            "default,synthesis",
+            "-c",
+            "2",
+            "--pool",
+            "prefork",
+            "-l",
+            "INFO",
+            "--without-gossip",
+            "--without-mingle",
+            "-n",
+            f"test-{os.getpid()}@%h",
+        ],
+        cwd=ROOT,
+        env=_worker_env(redis_url),
+        stdout=log,
+        stderr=subprocess.STDOUT,
+        start_new_session=True,
+    )
     proc.log_path = tmp_path / "worker.log"
     deadline = time.monotonic() + 60
     while "ready" not in proc.log_path.read_text() and time.monotonic() < deadline:
@@ -114,8 +144,12 @@ def test_a_worker_killed_mid_render_leaves_no_broken_clip(worker, demo_database,
     # file from an earlier test would make every render instant.
     study = demo_study_build(database=demo_database, slug="kill-test", size=(720, 540))
     stimuli = Path(settings.MEDIA_ROOT) / "stimuli"
-    _wait(lambda: any(stimuli.rglob(".*.part*")) or any(stimuli.rglob("*.part")), timeout=120,
-          worker=worker, what="a render in progress")
+    _wait(
+        lambda: any(stimuli.rglob(".*.part*")) or any(stimuli.rglob("*.part")),
+        timeout=120,
+        worker=worker,
+        what="a render in progress",
+    )
     running = StimulusJob.objects.filter(clip__group__study=study, status=StimulusJob.Status.RUNNING).first()
     assert running is not None
     half = running.clip
