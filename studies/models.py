@@ -32,6 +32,15 @@ def new_token() -> str:
     return secrets.token_urlsafe(24)
 
 
+class WorkStatus(models.TextChoices):
+    """Progress of background work (a report, a clip render, a re-sampling run)."""
+
+    QUEUED = "queued", "Queued"
+    RUNNING = "running", "Running"
+    DONE = "done", "Done"
+    FAILED = "failed", "Failed"
+
+
 class Study(models.Model):
     class Status(models.TextChoices):
         DRAFT = "draft", "Draft"
@@ -308,11 +317,7 @@ class Response(models.Model):
 class Report(models.Model):
     """The automated statistical report of a study (built by a Celery task)."""
 
-    class Status(models.TextChoices):
-        QUEUED = "queued", "Queued"
-        RUNNING = "running", "Running"
-        DONE = "done", "Done"
-        FAILED = "failed", "Failed"
+    Status = WorkStatus
 
     study = models.ForeignKey(Study, on_delete=models.CASCADE, related_name="reports")
     status = models.CharField(max_length=10, choices=Status.choices, default=Status.QUEUED)
@@ -372,11 +377,7 @@ class MotionRecord(models.Model):
 class ResampleRun(models.Model):
     """A long LGB re-sampled sequence of one actor and emotion, and its candidate segments."""
 
-    class Status(models.TextChoices):
-        QUEUED = "queued", "Queued"
-        RUNNING = "running", "Running"
-        DONE = "done", "Done"
-        FAILED = "failed", "Failed"
+    Status = WorkStatus
 
     database = models.ForeignKey(MotionDatabase, on_delete=models.CASCADE, related_name="resample_runs")
     actor = models.CharField(max_length=60)
@@ -425,11 +426,7 @@ class Candidate(models.Model):
 class StimulusJob(models.Model):
     """The generation of one clip's video; the experimenter follows these in the admin."""
 
-    class Status(models.TextChoices):
-        QUEUED = "queued", "Queued"
-        RUNNING = "running", "Running"
-        DONE = "done", "Done"
-        FAILED = "failed", "Failed"
+    Status = WorkStatus
 
     clip = models.OneToOneField(Clip, on_delete=models.CASCADE, related_name="job")
     record = models.ForeignKey(MotionRecord, null=True, blank=True, on_delete=models.PROTECT)
