@@ -109,7 +109,7 @@ KINOPSIS_MAX_MOCAP_UPLOAD = 200 * 1024 * 1024
 # Celery: with no broker configured, tasks run in-process (the embedded default).
 CELERY_BROKER_URL = os.environ.get("CELERY_BROKER_URL", "")
 CELERY_TASK_ALWAYS_EAGER = not CELERY_BROKER_URL
-CELERY_BROKER_URL = CELERY_BROKER_URL or "memory://"  # never contacted while eager
+CELERY_BROKER_URL = CELERY_BROKER_URL or "memory://localhost/"  # never contacted while eager
 CELERY_TASK_EAGER_PROPAGATES = True
 CELERY_RESULT_BACKEND = os.environ.get("CELERY_RESULT_BACKEND") or None
 CELERY_TASK_ACKS_LATE = True
