@@ -91,3 +91,23 @@ def _live_server_backlog() -> None:
     from django.core.servers.basehttp import ThreadedWSGIServer
 
     ThreadedWSGIServer.request_queue_size = 256
+
+
+@pytest.fixture(autouse=True)
+def _tasks_in_process():
+    """Every test starts with Celery eager; a test that starts a worker switches it off itself.
+
+    Restored after each test too, with fresh connection pools, so a test that failed while
+    publishing to a broker cannot leave the next one publishing to a closed pool.
+    """
+    from webapp.celery import app
+
+    app.conf.task_always_eager = True
+    yield
+    if not app.conf.task_always_eager:
+        from kombu import pools
+
+        app.conf.task_always_eager = True
+        pools.reset()
+        app._pool = None
+        app.amqp._producer_pool = None

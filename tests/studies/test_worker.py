@@ -7,6 +7,7 @@ middle of a render leaves no broken clip, and the re-delivered task produces it.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import subprocess
@@ -53,50 +54,31 @@ def _worker_env(redis_url: str) -> dict:
 @pytest.fixture
 def worker(redis_url, tmp_path):
     """Start ``celery worker`` (2 pool processes) on both queues; stop it afterwards."""
-    producer = celery_producer(redis_url)
-    producer.__enter__()
-    celery_app.control.purge()
-    log = open(tmp_path / "worker.log", "w")  # noqa: SIM115
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "celery",
-            "-A",
-            "webapp",
-            "worker",
-            "-Q",
-            "default,synthesis",
-            "-c",
-            "2",
-            "--pool",
-            "prefork",
-            "-l",
-            "INFO",
-            "--without-gossip",
-            "--without-mingle",
-            "-n",
-            f"test-{os.getpid()}@%h",
-        ],
-        cwd=ROOT,
-        env=_worker_env(redis_url),
-        stdout=log,
-        stderr=subprocess.STDOUT,
-        start_new_session=True,
-    )
-    proc.log_path = tmp_path / "worker.log"
-    deadline = time.monotonic() + 60
-    while "ready" not in proc.log_path.read_text() and time.monotonic() < deadline:
-        assert proc.poll() is None, proc.log_path.read_text()
-        time.sleep(0.3)
-    yield proc
-    os.killpg(proc.pid, signal.SIGTERM)
-    try:
-        proc.wait(20)
-    except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, signal.SIGKILL)
-    log.close()
-    producer.__exit__(None, None, None)
+    with celery_producer(redis_url):
+        celery_app.control.purge()
+        log = open(tmp_path / "worker.log", "w")  # noqa: SIM115
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "celery", "-A", "webapp", "worker", "-Q", "default,synthesis", "-c", "2",
+             "--pool", "prefork", "-l", "INFO", "--without-gossip", "--without-mingle",
+             "-n", f"test-{os.getpid()}@%h"],
+            cwd=ROOT, env=_worker_env(redis_url), stdout=log, stderr=subprocess.STDOUT,
+            start_new_session=True,
+        )
+        proc.log_path = tmp_path / "worker.log"
+        try:
+            deadline = time.monotonic() + 60
+            while "ready" not in proc.log_path.read_text() and time.monotonic() < deadline:
+                assert proc.poll() is None, proc.log_path.read_text()
+                time.sleep(0.3)
+            yield proc
+        finally:
+            try:
+                os.killpg(proc.pid, signal.SIGTERM)
+                proc.wait(20)
+            except (subprocess.TimeoutExpired, ProcessLookupError):
+                with contextlib.suppress(ProcessLookupError):
+                    os.killpg(proc.pid, signal.SIGKILL)
+            log.close()
 
 
 def _wait(predicate, *, timeout: float, worker=None, what: str = "") -> None:

@@ -22,6 +22,8 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
+from kombu import pools as kombu_pools
+
 __all__ = [
     "ROOT",
     "Proc",
@@ -244,11 +246,11 @@ def celery_producer(url: str) -> Iterator[None]:
     from webapp.celery import app
 
     def reset_pool() -> None:
-        if app._pool is not None:
-            app._pool.force_close_all()
-            app._pool = None
-        # The producer pool wraps the connection pool: drop it too, or the next publish
-        # acquires from the closed one ("Acquire on closed pool").
+        # Celery takes its pools from kombu's process-wide registry, keyed by the broker
+        # URL: closing one pool in place would leave it registered, and the next publish to
+        # that URL would get it back ("Acquire on closed pool"). Reset the registry instead.
+        kombu_pools.reset()
+        app._pool = None
         app.amqp._producer_pool = None
 
     saved_env, saved_eager = os.environ.get("CELERY_BROKER_URL"), app.conf.task_always_eager
