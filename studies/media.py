@@ -9,7 +9,6 @@ behind nginx in production the web server can take over the /media/ location.
 from __future__ import annotations
 
 import mimetypes
-import os
 import re
 from pathlib import Path
 
@@ -79,7 +78,3 @@ def serve_media(request: HttpRequest, path: str) -> HttpResponse:
     response["Cache-Control"] = "public, max-age=86400"
     response["X-Content-Type-Options"] = "nosniff"
     return response
-
-
-def media_path(name: str) -> str:
-    return os.path.join(settings.MEDIA_ROOT, name)

@@ -29,7 +29,6 @@ __all__ = [
     "in_place",
     "load",
     "source_motion",
-    "segment",
     "framing_for",
     "render",
     "probe",
@@ -58,14 +57,6 @@ def source_motion(motion: Motion, source: str) -> Motion:
         return reconstruct(motion)[0]
     raise ValueError(f"`source` must be one of {SOURCES}, got {source!r}")
 
-
-def segment(motion: Motion, start: int, n_frames: int) -> Motion:
-    """Return frames ``start .. start + n_frames - 1`` of ``motion``."""
-    if not (0 <= start and n_frames >= 2 and start + n_frames <= motion.n_frames):
-        raise ValueError(
-            f"segment [{start}, {start + n_frames}) is outside the motion's {motion.n_frames} frames"
-        )
-    return Motion(motion.skeleton, motion.frame_time, motion.values[start : start + n_frames])
 
 
 def _style(size: Sequence[int]) -> RenderStyle:

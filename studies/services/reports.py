@@ -9,7 +9,7 @@ from django.conf import settings
 from django.utils import timezone
 
 from studies.dispatch import enqueue_on_commit
-from studies.models import Participant, Report, Study
+from studies.models import Report, Study
 from studies.selectors import responses_frame
 
 __all__ = ["report_request", "report_build"]
@@ -55,7 +55,3 @@ def report_build(*, report: Report) -> Report:
     report.finished_at = timezone.now()
     report.save()
     return report
-
-
-def completed_participants(study: Study) -> int:
-    return study.participants.filter(status=Participant.Status.COMPLETED).count()

@@ -17,7 +17,7 @@ from django.db import transaction
 from django.utils import timezone
 
 from studies.dispatch import enqueue_on_commit, send
-from studies.models import Candidate, Clip, MotionRecord, ResampleRun, StimulusJob, Study
+from studies.models import Clip, ResampleRun, StimulusJob, Study
 
 __all__ = [
     "PIPELINE_VERSION",
@@ -141,17 +141,10 @@ def study_generation_status(*, study: Study) -> dict[str, int]:
     return counts
 
 
-def record_motion_path(record: MotionRecord) -> Path:
-    return media_path(record.file)
-
-
-def candidates_for(run: ResampleRun) -> list[Candidate]:
-    return list(run.candidates.order_by("index"))
 
 
 def resume_generation(*, study: Study) -> int:
     """Queue again what an interrupted embedded run left unfinished (no worker holds it)."""
-    from studies.models import ResampleRun
     from studies.services.paper_studies import runs_after_resample
     from studies.tasks import resample
 
