@@ -1,6 +1,7 @@
 """Render + encode throughput of stimulus clips, against encoding blank frames.
 
-Prints, for a synthetic 10 s walking figure at 640x480 and 30 fps (no data files needed):
+Prints, for the demo actor's walk (looped to 10 s, 200 fps capture) rendered at 640x480 and
+30 fps (no data files needed):
 
 * ``blank``  - encoding the same number of frames of plain background (the baseline: the
   encoder's own cost);
@@ -29,42 +30,31 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from synthesis.camera import Camera  # noqa: E402
+from synthesis.demo_actor import generate_clip  # noqa: E402
 from synthesis.encode import write_video  # noqa: E402
 from synthesis.render import (  # noqa: E402
+    EFFECTOR_ROLES,
     RenderStyle,
+    figure_from_motion,
     points_frames,
     render_points,
     render_stick,
     resample_to_video,
     stick_frames,
 )
-
-PARENTS = np.array([-1, 0, 1, 2, 2, 4, 5, 2, 7, 8, 0, 10, 11, 0, 13, 14])
-EFFECTORS = [3, 6, 9, 5, 8, 12, 15, 0]
+from synthesis.stimulus import in_place  # noqa: E402
 
 
-def walker(n_frames: int, fps: float, speed: float = 0.8) -> np.ndarray:
-    """A Y-up figure in cm walking along +Z, arms and legs swinging at 1 Hz, (F, 16, 3)."""
-    t = np.arange(n_frames) / fps
-    phase = 2 * np.pi * t
-    pos = np.zeros((n_frames, 16, 3))
-    root = np.column_stack([np.zeros_like(t), 0.95 + 0.02 * np.sin(2 * phase), speed * t])
-    pos[:, 0], pos[:, 1], pos[:, 2], pos[:, 3] = (root + [0, h, 0] for h in (0, .25, .55, .72))
+def demo_figure(seconds: float):
+    """The demo actor's neutral walk at 200 fps, shown in place and looped to ``seconds``.
 
-    def limb(start, angle, length):
-        return start + length * np.column_stack([0 * t, -np.cos(angle), np.sin(angle)])
-
-    for side, (x, j) in enumerate([(0.18, 4), (-0.18, 7)]):
-        swing = 0.5 * np.sin(phase + np.pi * side)
-        pos[:, j] = pos[:, 2] + [x, -0.02, 0]
-        pos[:, j + 1] = limb(pos[:, j], swing, 0.3)
-        pos[:, j + 2] = limb(pos[:, j + 1], swing + 0.5, 0.27)
-    for side, (x, j) in enumerate([(0.1, 10), (-0.1, 13)]):
-        swing = 0.4 * np.sin(phase + np.pi * (1 - side))
-        pos[:, j] = root + [x, 0, 0]
-        pos[:, j + 1] = limb(pos[:, j], swing, 0.45)
-        pos[:, j + 2] = limb(pos[:, j + 1], swing - 0.2, 0.45)
-    return 100.0 * pos
+    Returns (positions (F, J, 3) in cm, parents (J,), head index, effector positions (F, 8, 3)).
+    """
+    figure = in_place(figure_from_motion(generate_clip("walk", "neutral", rng=0)))
+    n = round(seconds * figure.fps)
+    index = np.arange(n) % len(figure.positions)  # the jump at each loop costs nothing extra
+    effectors = np.stack([figure.effectors[r] for r in EFFECTOR_ROLES], axis=1)
+    return figure.positions[index], figure.parents, figure.head, effectors[index]
 
 
 def _timed(fn, repeat: int = 1):
@@ -109,8 +99,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seconds", type=float, default=10.0, help="clip length (10)")
     parser.add_argument("--repeat", type=int, default=2, help="runs per task, best kept (2)")
     args = parser.parse_args(argv)
-    capture = walker(round(args.seconds * 200), 200.0)  # the demo actor's capture rate
+    capture, parents, head, effectors = demo_figure(args.seconds)  # captured at 200 fps
     video = resample_to_video(capture, fps=200.0)
+    points_video = resample_to_video(effectors, fps=200.0)
     n = len(video)
     style = RenderStyle()
     cam = Camera.fit(capture)
@@ -125,10 +116,10 @@ def main(argv: list[str] | None = None) -> int:
             "blank (encode only)": lambda: write_video((blank.copy() for _ in range(n)),
                                                        tmp / "blank.webm"),
             "stick (render+encode)": lambda: render_stick(
-                capture, PARENTS, tmp / "stick.webm", fps=200.0, head=3,
+                capture, parents, tmp / "stick.webm", fps=200.0, head=head,
                 poster=tmp / "stick.png"),
             "points (render+encode)": lambda: render_points(
-                capture[:, EFFECTORS], tmp / "points.webm", fps=200.0,
+                effectors, tmp / "points.webm", fps=200.0,
                 poster=tmp / "points.png"),
         }
         print(f"\n{'task':<26}{'frames/s':>10}{'cpu f/s':>9}{'x blank':>9}{'file kB':>9}"
@@ -143,17 +134,17 @@ def main(argv: list[str] | None = None) -> int:
 
         print(f"\n{'drawing only':<26}{'frames/s':>10}{'cpu f/s':>9}{'x blank':>9}")
         for name, make in (
-            ("stick", lambda s: stick_frames(video, PARENTS, cam, style=s, head=3)),
-            ("points", lambda s: points_frames(video[:, EFFECTORS], cam, fps=30.0, style=s)),
-            ("stick supersample=2", lambda s: stick_frames(video, PARENTS, cam, style=s, head=3)),
+            ("stick", lambda s: stick_frames(video, parents, cam, style=s, head=head)),
+            ("points", lambda s: points_frames(points_video, cam, fps=30.0, style=s)),
+            ("stick supersample=2", lambda s: stick_frames(video, parents, cam, style=s, head=head)),
             ("points supersample=2",
-             lambda s: points_frames(video[:, EFFECTORS], cam, fps=30.0, style=s)),
+             lambda s: points_frames(points_video, cam, fps=30.0, style=s)),
         ):
             s = RenderStyle(supersample=2) if "supersample" in name else style
             _, wall, cpu = _timed(lambda make=make, s=s: sum(1 for _ in make(s)), args.repeat)
             print(f"{name:<26}{n / wall:>10.1f}{n / cpu:>9.1f}{n / cpu / blank_fps:>9.2f}")
 
-        frames = list(stick_frames(video, PARENTS, cam, style=style, head=3))
+        frames = list(stick_frames(video, parents, cam, style=style, head=head))
         print(f"\n{'codec (stick frames)':<26}{'frames/s':>10}{'cpu f/s':>9}{'file kB':>9}"
               f"{'PSNR dB':>9}")
         for fourcc in ("VP80", "VP90"):
