@@ -179,6 +179,53 @@ async def burst(rec: Recorder, port: int, slug: str, *, n: int) -> float:
     return time.monotonic() - start
 
 
+_TICK = os.sysconf("SC_CLK_TCK")
+
+
+def _tree_ticks(pid: int) -> int:
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        children = Path(f"/proc/{pid}/task/{pid}/children").read_text().split()
+    except (FileNotFoundError, ProcessLookupError):
+        return 0  # exited meanwhile: its time is in its parent's reaped-children counters
+    # utime, stime, cutime, cstime: the process's own time and that of its reaped children.
+    return sum(int(x) for x in fields[11:15]) + sum(_tree_ticks(int(c)) for c in children)
+
+
+def tree_cpu_seconds(root: int) -> float:
+    """CPU seconds used by process ``root`` and its descendants, live and reaped."""
+    return _tree_ticks(root) / _TICK
+
+
+class CpuMeter:
+    """CPU seconds per phase of the server (gunicorn), PostgreSQL and this load client."""
+
+    def __init__(self, server_pid: int, postgres_pid: int) -> None:
+        self.pids = {"gunicorn": server_pid, "PostgreSQL": postgres_pid}
+        self.rows: dict[str, dict[str, float]] = {}
+
+    def _now(self) -> dict[str, float]:
+        now = {name: tree_cpu_seconds(pid) for name, pid in self.pids.items()}
+        times = os.times()
+        now["load client"] = times.user + times.system
+        now["wall"] = time.monotonic()
+        return now
+
+    def measure(self, phase: str, run):
+        before = self._now()
+        result = run()
+        after = self._now()
+        self.rows[phase] = {k: after[k] - before[k] for k in before}
+        return result
+
+    def print(self) -> None:
+        print(f"{'phase':<16}{'wall s':>8}{'gunicorn':>10}{'PostgreSQL':>12}{'client':>8}   CPU s "
+              f"(2 cores = {2:.0f} CPU s per wall s)")
+        for phase, row in self.rows.items():
+            print(f"{phase:<16}{row['wall']:>8.1f}{row['gunicorn']:>10.1f}{row['PostgreSQL']:>12.1f}"
+                  f"{row['load client']:>8.1f}")
+
+
 def _pct(values: list[float], q: float) -> float:
     return float(np.percentile(values, q)) * 1000 if values else float("nan")
 
@@ -236,8 +283,10 @@ def check_database(pg: PrivatePostgres, created_ids: list[int]) -> None:
     import psycopg
 
     with psycopg.connect(pg.url(), autocommit=True) as conn:
+        # The load's own answers: not the one answer queries_per_request() stores in passing.
         stored, distinct = conn.execute(
-            "SELECT count(*), count(DISTINCT trial_id) FROM studies_response").fetchone()
+            "SELECT count(*), count(DISTINCT trial_id) FROM studies_response r JOIN studies_participant p "
+            "ON p.id = r.participant_id WHERE p.worker_id <> 'QCOUNT'").fetchone()
         found = conn.execute("SELECT count(*) FROM studies_response WHERE id = ANY(%s)",
                              (created_ids,)).fetchone()[0]
         dupes = conn.execute("SELECT count(*) FROM (SELECT participant_id, position FROM studies_response "
@@ -273,14 +322,18 @@ def main() -> int:
         rec = Recorder()
         durations = {}
         t0 = time.monotonic()
-        durations["baseline"] = asyncio.run(baseline(rec, port, clients=50, seconds=5))
-        durations["burst"] = asyncio.run(burst(rec, port, "load", n=100))
-        durations["200 concurrent"] = asyncio.run(
-            ramp(rec, port, "load", users=200, ramp_s=args.ramp, hold_s=args.hold, tag="200", seed=1))
-        durations["500 concurrent"] = asyncio.run(
-            ramp(rec, port, "load", users=500, ramp_s=args.ramp, hold_s=args.hold, tag="500", seed=2))
+        cpu = CpuMeter(web.pid, pg.postmaster_pid())
+        durations["baseline"] = cpu.measure("baseline", lambda: asyncio.run(
+            baseline(rec, port, clients=50, seconds=5)))
+        durations["burst"] = cpu.measure("burst", lambda: asyncio.run(burst(rec, port, "load", n=100)))
+        durations["200 concurrent"] = cpu.measure("ramp+hold 200", lambda: asyncio.run(
+            ramp(rec, port, "load", users=200, ramp_s=args.ramp, hold_s=args.hold, tag="200", seed=1)))
+        durations["500 concurrent"] = cpu.measure("ramp+hold 500", lambda: asyncio.run(
+            ramp(rec, port, "load", users=500, ramp_s=args.ramp, hold_s=args.hold, tag="500", seed=2)))
         print(f"load phases took {time.monotonic() - t0:.0f} s (ramps excluded from the table)")
         print_table(rec, durations)
+        print("CPU time per phase (what limits throughput on this machine):")
+        cpu.print()
         os.environ.update(DJANGO_SETTINGS_MODULE="webapp.settings.local", DATABASE_URL=pg.url(),
                           KINOPSIS_MEDIA_ROOT=str(work / "media"))
         os.environ.pop("CELERY_BROKER_URL", None)

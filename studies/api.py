@@ -14,10 +14,12 @@ from django.http import HttpRequest, JsonResponse
 from django.views.decorators.csrf import csrf_exempt
 from django.views.decorators.http import require_GET, require_POST
 
-from studies.models import Participant, Study, Trial
+from studies.clients import client_address
+from studies.models import Participant, Study
 from studies.openapi import openapi_schema
 from studies.services import ServiceError
 from studies.services.participants import (
+    NextTrial,
     PlatformIds,
     hash_ip,
     participant_completion_code,
@@ -68,27 +70,23 @@ def platform_ids_from_params(data: dict) -> PlatformIds:
     return PlatformIds(**values)
 
 
-def client_ip(request: HttpRequest) -> str:
-    return request.META.get("REMOTE_ADDR", "")
+def enrolment_ip_hash(request: HttpRequest) -> str:
+    """The keyed hash of the client's address that per-address enrolment limits count."""
+    address = client_address(request.META, proxy_hops=settings.KINOPSIS_PROXY_HOPS)
+    return hash_ip(address, secret=settings.SECRET_KEY)
 
 
-def trial_payload(trial: Trial, *, request: HttpRequest | None = None) -> dict:
-    clip = trial.clip
-    total = Trial.objects.filter(participant_id=trial.participant_id).count()
-    upcoming = (
-        Trial.objects.filter(participant_id=trial.participant_id, position__gt=trial.position)
-        .order_by("position")
-        .select_related("clip")[:2]
-    )
+def trial_payload(next_trial: NextTrial) -> dict:
+    trial, clip = next_trial.trial, next_trial.trial.clip
     return {
         "id": trial.pk,
         "clip_url": clip.video.url,
         "poster_url": clip.poster.url if clip.poster else None,
         "position": trial.position,
-        "total": total,
+        "total": next_trial.total,
         "repetition": trial.repetition,
         "duration_s": clip.duration_s,
-        "preload": [t.clip.video.url for t in upcoming],
+        "preload": [t.clip.video.url for t in next_trial.upcoming],
     }
 
 
@@ -120,8 +118,8 @@ def enrol(request: HttpRequest, slug: str) -> JsonResponse:
             age=data.get("age"),
             gender=data.get("gender") if isinstance(data.get("gender"), str) else "",
             user_agent=request.META.get("HTTP_USER_AGENT", ""),
-            ip_hash=hash_ip(client_ip(request), secret=settings.SECRET_KEY),
-            max_per_ip=getattr(settings, "KINOPSIS_MAX_ENROL_PER_IP", None),
+            ip_hash=enrolment_ip_hash(request),
+            max_per_ip=settings.KINOPSIS_MAX_ENROL_PER_IP,
         )
     except ServiceError as exc:
         return _error(exc.message, exc.status, exc.code)
@@ -145,11 +143,11 @@ def next_trial(request: HttpRequest, token: str) -> JsonResponse:
         return _error("No such participant.", 404, "not_found")
     if participant.status == Participant.Status.EXCLUDED:
         return _error("This session has ended.", 409, "not_active")
-    trial = participant_next_trial(participant=participant)
-    if trial is None:
+    upcoming = participant_next_trial(participant=participant)
+    if upcoming is None:
         participant.refresh_from_db()
         return JsonResponse(done_payload(participant))
-    return JsonResponse({"trial": trial_payload(trial, request=request)})
+    return JsonResponse({"trial": trial_payload(upcoming)})
 
 
 @csrf_exempt

@@ -14,13 +14,12 @@ from django.shortcuts import get_object_or_404, redirect, render
 from django.urls import reverse
 from django.views.decorators.http import require_GET, require_POST
 
-from studies.api import PLATFORM_PARAMS, done_payload, platform_ids_from_params
+from studies.api import PLATFORM_PARAMS, done_payload, enrolment_ip_hash, platform_ids_from_params
 from studies.forms import EnrolForm
 from studies.models import Participant, Study
 from studies.services import ServiceError
 from studies.services.participants import (
     PlatformIds,
-    hash_ip,
     participant_admission,
     participant_enrol,
 )
@@ -112,8 +111,8 @@ def start(request: HttpRequest, slug: str) -> HttpResponse:
             study=study, platform_ids=platform_ids, consent=form.cleaned_data["consent"],
             age=form.cleaned_data["age"], gender=form.cleaned_data["gender"],
             user_agent=request.META.get("HTTP_USER_AGENT", ""),
-            ip_hash=hash_ip(request.META.get("REMOTE_ADDR", ""), secret=settings.SECRET_KEY),
-            max_per_ip=getattr(settings, "KINOPSIS_MAX_ENROL_PER_IP", None),
+            ip_hash=enrolment_ip_hash(request),
+            max_per_ip=settings.KINOPSIS_MAX_ENROL_PER_IP,
         )
     except ServiceError as exc:
         if exc.status == 400:  # an answer the service refuses: show it on the form

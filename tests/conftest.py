@@ -111,3 +111,21 @@ def _tasks_in_process():
         pools.reset()
         app._pool = None
         app.amqp._producer_pool = None
+
+
+@pytest.fixture(scope="session")
+def django_db_setup(django_db_setup, django_db_blocker):
+    """pytest-django's test database, with PostgreSQL sessions left by servers closed at the end.
+
+    Gunicorn, Celery and live-server threads started by the tests may keep a connection open
+    until they exit; PostgreSQL refuses to drop a database in use, which left the test
+    database behind.
+    """
+    yield
+    from django.db import connection
+
+    if connection.vendor != "postgresql":
+        return
+    with django_db_blocker.unblock(), connection.cursor() as cursor:
+        cursor.execute("SELECT pg_terminate_backend(pid) FROM pg_stat_activity "
+                       "WHERE datname = current_database() AND pid <> pg_backend_pid()")

@@ -8,12 +8,13 @@ from datetime import timedelta
 
 import numpy as np
 from django.db import IntegrityError, transaction
-from django.db.models import Count, Q
+from django.db.models import Count, Exists, OuterRef, Q, Subquery
+from django.db.models.functions import Coalesce
 from django.utils import timezone
 
 from studies.assignment import choose_group
 from studies.codes import completion_code
-from studies.models import Participant, Study, Trial
+from studies.models import Clip, Participant, Study, Trial
 from studies.schedule import trial_plan
 from studies.services import ServiceError
 
@@ -21,6 +22,7 @@ __all__ = [
     "PlatformIds",
     "participant_admission",
     "participant_enrol",
+    "NextTrial",
     "participant_next_trial",
     "participant_completion_code",
     "participants_mark_abandoned",
@@ -94,13 +96,19 @@ def _check_admission(study: Study, platform_ids: PlatformIds) -> Participant | N
 
 
 def _open_slots(study: Study) -> tuple[list, dict[int, int]]:
+    # Two correlated counts, not one join of participants x clips: that join grows with the
+    # product and runs under the study's lock on every enrolment.
+    occupied = (
+        Participant.objects.filter(group=OuterRef("pk"), status__in=OCCUPYING)
+        .order_by().values("group").annotate(n=Count("pk")).values("n")
+    )
+    has_clips = Clip.objects.filter(group=OuterRef("pk"))
     groups = list(
         study.groups.filter(is_open=True).annotate(
-            occupied=Count("participants", filter=Q(participants__status__in=OCCUPYING), distinct=True),
-            n_clips=Count("clips", distinct=True),
+            occupied=Coalesce(Subquery(occupied), 0), has_clips=Exists(has_clips)
         )
     )
-    occupancy = {g.pk: g.occupied for g in groups if g.n_clips and g.occupied < study.target_per_group}
+    occupancy = {g.pk: g.occupied for g in groups if g.has_clips and g.occupied < study.target_per_group}
     return groups, occupancy
 
 
@@ -125,7 +133,6 @@ def participant_admission(*, study: Study, platform_ids: PlatformIds) -> Partici
     return existing
 
 
-@transaction.atomic
 def participant_enrol(
     *,
     study: Study,
@@ -143,6 +150,24 @@ def participant_enrol(
     Returns ``(participant, created)``. The study row is locked for the enrolment so
     concurrent enrolments are counted one after the other and stay balanced.
     """
+    try:
+        return _enrol_locked(study=study, platform_ids=platform_ids, consent=consent, age=age,
+                             gender=gender, user_agent=user_agent, ip_hash=ip_hash,
+                             max_per_ip=max_per_ip, rng=rng)
+    except IntegrityError:
+        # The unique (study, worker) constraint: only reachable by a writer that skipped the
+        # study lock (the lock serialises enrolments on both engines). The stored one wins.
+        lookup = platform_ids.lookup()
+        existing = Participant.objects.filter(lookup, study=study).first() if lookup is not None else None
+        if existing is None:
+            raise
+        return _resume(existing), False
+
+
+@transaction.atomic
+def _enrol_locked(*, study: Study, platform_ids: PlatformIds, consent: bool, age: int | None,
+                  gender: str, user_agent: str, ip_hash: str, max_per_ip: int | None,
+                  rng: np.random.Generator | None) -> tuple[Participant, bool]:
     rng = rng if rng is not None else np.random.default_rng()
     study = Study.objects.select_for_update().get(pk=study.pk)
     existing = _check_admission(study, platform_ids)
@@ -166,31 +191,23 @@ def participant_enrol(
     chosen = choose_group(occupancy, rng=rng)
     group = next(g for g in groups if g.pk == chosen)
     seed = int(rng.integers(2**62))
-    lookup = platform_ids.lookup()
-    try:
-        with transaction.atomic():
-            participant = Participant.objects.create(
-                study=study,
-                group=group,
-                consent=True,
-                age=age,
-                gender=gender,
-                seed=seed,
-                worker_id=platform_ids.worker_id[:128],
-                assignment_id=platform_ids.assignment_id[:128],
-                hit_id=platform_ids.hit_id[:128],
-                turk_submit_to=platform_ids.turk_submit_to[:200],
-                prolific_pid=platform_ids.prolific_pid[:128],
-                prolific_study_id=platform_ids.prolific_study_id[:128],
-                prolific_session_id=platform_ids.prolific_session_id[:128],
-                user_agent=user_agent[:400],
-                ip_hash=ip_hash,
-            )
-    except IntegrityError:
-        # Only reachable on engines without row locks: the same worker enrolled meanwhile.
-        if lookup is None:
-            raise
-        return _resume(Participant.objects.get(lookup, study=study)), False
+    participant = Participant.objects.create(
+        study=study,
+        group=group,
+        consent=True,
+        age=age,
+        gender=gender,
+        seed=seed,
+        worker_id=platform_ids.worker_id[:128],
+        assignment_id=platform_ids.assignment_id[:128],
+        hit_id=platform_ids.hit_id[:128],
+        turk_submit_to=platform_ids.turk_submit_to[:200],
+        prolific_pid=platform_ids.prolific_pid[:128],
+        prolific_study_id=platform_ids.prolific_study_id[:128],
+        prolific_session_id=platform_ids.prolific_session_id[:128],
+        user_agent=user_agent[:400],
+        ip_hash=ip_hash,
+    )
     clip_ids = sorted(group.clips.values_list("pk", flat=True))
     plan = trial_plan(clip_ids, repetitions=study.repetitions, rng=np.random.default_rng(seed))
     Trial.objects.bulk_create(
@@ -207,15 +224,27 @@ def participant_completion_code(participant: Participant) -> str:
     )
 
 
-@transaction.atomic
-def participant_next_trial(*, participant: Participant) -> Trial | None:
-    """Return the next unanswered trial (recording when it was first served), or None when done."""
-    trial = (
-        Trial.objects.select_related("clip")
-        .filter(participant=participant, response__isnull=True)
-        .order_by("position")
-        .first()
+@dataclass(frozen=True)
+class NextTrial:
+    """The trial to show now, with what the page needs around it."""
+
+    trial: Trial
+    total: int  # trials in the participant's plan
+    upcoming: list[Trial]  # the next ones after ``trial`` (clip loaded), to preload
+
+
+def participant_next_trial(*, participant: Participant, preload: int = 2) -> NextTrial | None:
+    """Return the next unanswered trial (recording when it was first served), or None when done.
+
+    One query reads the whole plan (tens of rows, with clips and answers): the page needs the
+    current trial, the plan's length and the next clips, and this runs on every trial of
+    every participant. Single-statement writes need no transaction; completing does.
+    """
+    plan = list(
+        Trial.objects.select_related("clip", "response").filter(participant=participant).order_by("position")
     )
+    pending = [t for t in plan if not hasattr(t, "response")]
+    trial = pending[0] if pending else None
     now = timezone.now()
     if trial is not None and trial.served_at is None:
         Trial.objects.filter(pk=trial.pk, served_at__isnull=True).update(served_at=now)
@@ -223,7 +252,8 @@ def participant_next_trial(*, participant: Participant) -> Trial | None:
     if trial is None and participant.status == Participant.Status.ACTIVE:
         from studies.services.studies import participant_complete
 
-        participant_complete(participant=participant)
+        with transaction.atomic():
+            participant_complete(participant=participant)
     elif participant.status == Participant.Status.ABANDONED or (
         participant.status == Participant.Status.ACTIVE
         and now - participant.last_activity_at > ACTIVITY_RESOLUTION
@@ -233,4 +263,7 @@ def participant_next_trial(*, participant: Participant) -> Trial | None:
         Participant.objects.filter(pk=participant.pk).update(
             last_activity_at=now, status=Participant.Status.ACTIVE
         )
-    return trial
+    if trial is None:
+        return None
+    later = [t for t in plan if t.position > trial.position][:preload]
+    return NextTrial(trial=trial, total=len(plan), upcoming=later)

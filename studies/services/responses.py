@@ -53,65 +53,76 @@ def _same_answer(response: Response, data: dict) -> bool:
     )
 
 
-@transaction.atomic
 def response_submit(*, participant: Participant, trial_id: int, data: object) -> tuple[Response, bool]:
     """Validate and store the answer to the participant's current trial.
 
     Returns ``(response, created)``. Submitting the same answer again returns the stored
     response unchanged; a different answer to an answered trial is refused. The
-    participant row is locked so two tabs submitting at once store one response.
+    participant row is locked so two tabs submitting at once store one response; the
+    database's unique constraints still decide if a writer that skips the lock got there first.
     """
-    participant = Participant.objects.select_for_update().select_related("study").get(pk=participant.pk)
-    trial = Trial.objects.select_related("clip").filter(participant=participant, pk=trial_id).first()
-    if trial is None:
+    try:
+        return _submit_locked(participant=participant, trial_id=trial_id, data=data)
+    except IntegrityError:
+        existing = Response.objects.filter(participant=participant, trial_id=trial_id).first()
+        if existing is None:
+            raise
+        if _same_answer(existing, _check_types(data)):
+            return existing, False
+        raise ServiceError(
+            "This trial was already answered differently.", status=409, code="answered"
+        ) from None
+
+
+@transaction.atomic
+def _submit_locked(*, participant: Participant, trial_id: int, data: object) -> tuple[Response, bool]:
+    # Five statements in all (lock, plan, insert, activity, commit): this runs once per
+    # answer of every participant, so the plan (tens of rows, with answers and clips) is
+    # read in one query that gives the trial, its answer and the current trial together.
+    status = Participant.objects.select_for_update().filter(pk=participant.pk).values_list(
+        "status", flat=True).first()
+    plan = list(
+        Trial.objects.select_related("clip", "response").filter(participant=participant).order_by("position")
+    )
+    trial = next((t for t in plan if t.pk == trial_id), None)
+    if status is None or trial is None:
         raise ServiceError("No such trial for this participant.", status=404, code="not_found")
-    existing = Response.objects.filter(trial=trial).first()
+    existing = getattr(trial, "response", None)
     data = _check_types(data)
     if existing is not None:
         if _same_answer(existing, data):
             return existing, False
         raise ServiceError("This trial was already answered differently.", status=409, code="answered")
-    if participant.status not in (Participant.Status.ACTIVE, Participant.Status.ABANDONED):
-        raise ServiceError(f"This session is {participant.status}.", status=409, code="not_active")
+    if status not in (Participant.Status.ACTIVE, Participant.Status.ABANDONED):
+        raise ServiceError(f"This session is {status}.", status=409, code="not_active")
     form = ResponseForm(data, study=participant.study)
     if not form.is_valid():
         field, errors = next(iter(form.errors.items()))
         raise ServiceError(f"`{field}`: {' '.join(errors)}", code="invalid")
     if not form.cleaned_data["watched_to_end"]:
         raise ServiceError("The clip must be watched to the end before answering.", code="not_watched")
-    current = (
-        Trial.objects.filter(participant=participant, response__isnull=True).order_by("position").first()
-    )
+    current = next((t for t in plan if not hasattr(t, "response")), None)
     if current is None or current.pk != trial.pk:
         raise ServiceError("This is not the current trial.", status=409, code="not_current")
     if trial.served_at is None:
         raise ServiceError("This trial has not been served yet.", status=409, code="not_served")
     now = timezone.now()
     elapsed = (now - trial.served_at).total_seconds()
-    try:
-        with transaction.atomic():
-            response = Response.objects.create(
-                trial=trial,
-                participant=participant,
-                clip=trial.clip,
-                repetition=trial.repetition,
-                position=trial.position,
-                chosen_emotion=form.cleaned_data["emotion"],
-                valence=form.cleaned_data["valence"],
-                arousal=form.cleaned_data["arousal"],
-                response_ms=form.cleaned_data["response_ms"],
-                watched_to_end=True,
-                too_fast=elapsed < trial.clip.duration_s,
-                served_at=trial.served_at,
-                answered_at=now,
-            )
-    except IntegrityError:
-        existing = Response.objects.get(trial=trial)
-        if _same_answer(existing, data):
-            return existing, False
-        raise ServiceError(
-            "This trial was already answered differently.", status=409, code="answered"
-        ) from None
+    response = Response.objects.create(
+        trial=trial,
+        participant=participant,
+        clip=trial.clip,
+        repetition=trial.repetition,
+        position=trial.position,
+        chosen_emotion=form.cleaned_data["emotion"],
+        valence=form.cleaned_data["valence"],
+        arousal=form.cleaned_data["arousal"],
+        response_ms=form.cleaned_data["response_ms"],
+        watched_to_end=True,
+        too_fast=elapsed < trial.clip.duration_s,
+        served_at=trial.served_at,
+        answered_at=now,
+    )
     Participant.objects.filter(pk=participant.pk).update(
         last_activity_at=now, status=Participant.Status.ACTIVE
     )

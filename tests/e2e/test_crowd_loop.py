@@ -44,7 +44,7 @@ from webapp.celery import app as celery_app
 
 TARGET = 8
 # 3 groups x 8 completers (3 of whom leave halfway and come back) + 3 who leave for good; the
-# last to arrive wait for the leavers' slots (freed after the study's abandon_after, 1 min).
+# last to be admitted wait for the leavers' slots (freed after the study's abandon_after, 1 min).
 N_CROWD = 27
 SMALL = (160, 120)
 COMPLETED = Q(participants__status=Participant.Status.COMPLETED)
@@ -115,7 +115,12 @@ def test_study2_crowd_loop(stack, demo_database, tmp_path):  # noqa: F811 (fixtu
     summary = json.loads(run.stdout)
     (tmp_path / "crowd.json").write_text(run.stdout)
     assert summary["errors"] == []
-    assert summary["completed"] == 3 * TARGET and summary["returned"] == 3 and summary["abandoned"] == 6
+    # The 24 who finish (3 after coming back) all get in; each of the 3 who leave for good either
+    # got in and left halfway, or was still waiting for a slot when the study closed (which of
+    # them waits depends on the order the server happened to admit them in).
+    assert summary["completed"] == 3 * TARGET and summary["returned"] == 3
+    assert summary["enrolled"] + summary["turned_away"] == N_CROWD
+    assert (summary["abandoned"] - summary["returned"]) + summary["turned_away"] == 3
 
     # Balanced groups, each at its target; the study closed itself.
     study.refresh_from_db()

@@ -30,7 +30,8 @@ def crowd(study, n, *, rng, accuracy_by_group):
             gender=["female", "male"][i % 2],
         )
         p_correct = accuracy_by_group[p.group.name]
-        while (trial := participant_next_trial(participant=p)) is not None:
+        while (upcoming := participant_next_trial(participant=p)) is not None:
+            trial = upcoming.trial
             Trial.objects.filter(pk=trial.pk).update(served_at=timezone.now() - timedelta(seconds=5))
             truth = trial.clip.intended_emotion
             chosen = truth if rng.random() < p_correct else labels[int(rng.integers(len(labels)))]

@@ -217,6 +217,10 @@ class PrivatePostgres:
     def start(self) -> None:
         self._ctl("start")
 
+    def postmaster_pid(self) -> int:
+        """The server's main process (the parent of every backend)."""
+        return int((self.data / "postmaster.pid").read_text().split()[0])
+
     def stop(self) -> None:
         if (self.data / "postmaster.pid").exists():
             self._ctl("stop", "-m", "fast")

@@ -105,6 +105,13 @@ FILE_UPLOAD_MAX_MEMORY_SIZE = 5 * 1024 * 1024
 DATA_UPLOAD_MAX_MEMORY_SIZE = 5 * 1024 * 1024
 KINOPSIS_MAX_VIDEO_UPLOAD = 200 * 1024 * 1024
 KINOPSIS_MAX_MOCAP_UPLOAD = 200 * 1024 * 1024
+# Enrolment abuse: at most this many participants per study from one client address (0 = no
+# limit; a worker id can enrol once per study regardless). Off on a laptop, where the whole
+# crowd of a pilot may come from one machine; on in production (see production.py).
+KINOPSIS_MAX_ENROL_PER_IP = int(os.environ.get("KINOPSIS_MAX_ENROL_PER_IP", "0"))
+# Reverse proxies in front of the app that append to X-Forwarded-For (0: gunicorn faces the
+# participants and REMOTE_ADDR is theirs). Only trusted hops count, so the header cannot be forged.
+KINOPSIS_PROXY_HOPS = int(os.environ.get("KINOPSIS_PROXY_HOPS", "0"))
 
 # Celery: with no broker configured, tasks run in-process (the embedded default).
 CELERY_BROKER_URL = os.environ.get("CELERY_BROKER_URL", "")

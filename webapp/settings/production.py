@@ -29,4 +29,6 @@ STORAGES = {
     "default": {"BACKEND": "django.core.files.storage.FileSystemStorage"},
     "staticfiles": {"BACKEND": "whitenoise.storage.CompressedManifestStaticFilesStorage"},
 }
+# Enough for a lab whose participants share a campus NAT, too few to fill a study alone.
+KINOPSIS_MAX_ENROL_PER_IP = int(os.environ.get("KINOPSIS_MAX_ENROL_PER_IP", "20"))  # noqa: F405
 LOGGING["root"]["level"] = os.environ.get("KINOPSIS_LOG_LEVEL", "INFO")  # noqa: F405
