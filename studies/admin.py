@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import hashlib
 import io
 
 from django.contrib import admin, messages
@@ -11,7 +10,7 @@ from django.shortcuts import get_object_or_404, redirect, render
 from django.urls import path, reverse
 from django.utils.html import format_html, format_html_join
 
-from studies.forms import MotionImportForm, MTurkResultsForm
+from studies.forms import ClipAdminForm, MotionImportForm, MTurkResultsForm
 from studies.models import (
     Candidate,
     Clip,
@@ -45,6 +44,7 @@ class GroupInline(admin.TabularInline):
 
 class ClipInline(admin.TabularInline):
     model = Clip
+    form = ClipAdminForm
     extra = 0
     fields = ("name", "video", "intended_emotion", "source", "representation", "duration_s", "checksum")
     readonly_fields = ("checksum",)
@@ -279,6 +279,7 @@ class GroupAdmin(admin.ModelAdmin):
 
 @admin.register(Clip)
 class ClipAdmin(admin.ModelAdmin):
+    form = ClipAdminForm
     list_display = ("name", "group", "intended_emotion", "source", "representation", "duration_s", "ready")
     list_filter = ("group__study", "source", "representation", "intended_emotion")
     readonly_fields = ("checksum",)
@@ -287,13 +288,6 @@ class ClipAdmin(admin.ModelAdmin):
     def ready(self, obj: Clip) -> bool:
         return obj.is_ready
 
-    def save_model(self, request, obj: Clip, form, change) -> None:
-        if obj.video and "video" in form.changed_data:
-            digest = hashlib.sha256()
-            for chunk in obj.video.chunks():
-                digest.update(chunk)
-            obj.checksum = digest.hexdigest()
-        super().save_model(request, obj, form, change)
 
 
 @admin.register(Participant)

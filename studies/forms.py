@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 from django import forms
+from django.conf import settings
+from django.core.files.uploadedfile import UploadedFile
 from django.core.validators import MaxValueValidator, MinValueValidator
 
-from studies.models import Study
+from studies.models import Clip, Study
+from studies.uploads import video_upload_check
 
 GENDER_CHOICES = [
     ("female", "Female"),
@@ -57,3 +60,30 @@ class MotionImportForm(forms.Form):
     archive = forms.FileField(
         label="Zip of BVH files with labels.csv (file, actor, emotion, action, repetition)"
     )
+
+
+class ClipAdminForm(forms.ModelForm):
+    """A clip as the experimenter edits it: an uploaded video is checked, hashed and timed."""
+
+    class Meta:
+        model = Clip
+        fields = "__all__"
+
+    def clean_video(self):
+        video = self.cleaned_data.get("video")
+        if isinstance(video, UploadedFile):
+            self._checked = video_upload_check(video, max_bytes=settings.KINOPSIS_MAX_VIDEO_UPLOAD)
+        return video
+
+    def clean(self) -> dict:
+        cleaned = super().clean()
+        checked = getattr(self, "_checked", None)
+        if checked is not None and not cleaned.get("duration_s"):
+            cleaned["duration_s"] = round(checked.info.duration_s, 3)
+        return cleaned
+
+    def save(self, commit: bool = True) -> Clip:
+        checked = getattr(self, "_checked", None)
+        if checked is not None:
+            self.instance.checksum = checked.sha256
+        return super().save(commit=commit)
