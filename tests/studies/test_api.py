@@ -262,3 +262,19 @@ def test_openapi_schema_lists_the_contract(client):
         "/api/participants/{token}/next",
         "/api/participants/{token}/trials/{trial_id}",
     } <= set(schema["paths"])
+
+
+@pytest.mark.parametrize("n_clips", [2, 12])
+def test_queries_per_request_do_not_grow_with_the_plan(client, make_live_study, n_clips,
+                                                       django_assert_max_num_queries):
+    """No N+1 on the participant path: the same few statements for 4 trials or 24."""
+    study = make_live_study(n_clips=n_clips, target_per_group=50)
+    enrol(client, study, workerId="W-warm")  # the first enrolment warms the content caches
+    with django_assert_max_num_queries(12):
+        token = enrol(client, study, workerId="W-q").json()["token"]
+    for _ in range(3):
+        with django_assert_max_num_queries(3):
+            trial = client.get(f"/api/participants/{token}/next").json()["trial"]
+        served_long_ago(trial["id"])
+        with django_assert_max_num_queries(7):
+            assert answer(client, token, trial).status_code == 201
