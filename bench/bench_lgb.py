@@ -1,9 +1,17 @@
-"""Benchmark: Local Grid Bootstrap frames per second, kd-tree versus brute-force search.
+"""Benchmark: Local Grid Bootstrap frames per second, cached versus kd-tree versus brute force.
 
 Generates 30,000 frames (``--frames``) for each of the four processes of the paper
 (head 3D p=3, right and left elbow-hand 6D p=1, lower body 9D p=1; section 5.2.1), on one
-core, with the neighbourhoods found by scipy's cKDTree and, in the same run, by a
-brute-force search (numpy distances to every observed state) as the baseline.
+core, with the three neighbour searches of :func:`synthesis.lgb.lgb_generate` in the same
+run: ``"cached"`` (the default: the candidate cache of ``lgb_fit`` with its exact
+triangle-inequality certificate, the kd-tree where it cannot certify, and the reuse of
+revisited states), ``"kdtree"`` (scipy's cKDTree, one query per step) and ``"brute"``
+(numpy distances to every observed state, the baseline). It also prints the share of
+steps that needed a search (the others revisit a state), the share of those searches
+that fell back to the kd-tree, whether the cached output is bit-identical to the
+brute-force one (it must be), and for how many frames it is bit-identical to the kd-tree
+one (up to the first exact tie between two neighbours, which the tree orders by its heap
+and the others by row; see the module docstring of :mod:`synthesis.lgb`).
 
 Data: one emotion of the shared Bandai set (``happy``, 4 files at 30 fps) when
 ``../shared`` exists beside the project, and always a synthetic emotion at the paper's
@@ -11,7 +19,8 @@ Data: one emotion of the shared Bandai set (``happy``, 4 files at 30 fps) when
 where the kd-tree earns its keep.
 
 Frames per second are CPU time of this process (pinned to one core, one BLAS thread), so
-other jobs on a shared machine inflate them less than wall time would.
+other jobs on a shared machine inflate them less than wall time would. ``lgb_fit`` (with
+the cache's batched query) is timed apart.
 
 Run: ``.venv/bin/python bench/bench_lgb.py [--frames 30000]``. Exits 0.
 """
@@ -72,26 +81,50 @@ def bandai_emotion(style: str = "happy") -> list[tuple[np.ndarray, list[np.ndarr
              tuple(p.observed_columns)) for p in PIPELINE]
 
 
+SEARCHES = ("cached", "kdtree", "brute")
+
+
 def run(name: str, data: list, n_frames: int) -> None:
+    start = time.process_time()
     models = [lgb_fit(frames, paths, order=order) for frames, paths, order, _ in data]
-    print(f"\n{name}: {models[0].n_states} observed states per process, {n_frames} frames each")
-    print(f"  {'process':<11} {'dims':>4} {'p':>2} {'kd-tree fr/s':>13} {'brute fr/s':>11}"
-          f" {'speed-up':>9}")
-    totals = {"kdtree": 0.0, "brute": 0.0}
-    for (label, dims, order, _), model, (_, _, _, observed) in zip(PROCESSES, models, data,
-                                                                  strict=True):
-        rates = {}
-        for search in ("kdtree", "brute"):
+    fit_cached = time.process_time() - start
+    start = time.process_time()
+    plain = [lgb_fit(frames, paths, order=order, n_candidates=0) for frames, paths, order, _ in data]
+    fit_plain = time.process_time() - start
+    fits = {"cached": fit_cached, "kdtree": fit_plain, "brute": fit_plain}
+    print(f"\n{name}: {models[0].n_states} observed states per process, {n_frames} frames each"
+          f" (lgb_fit of the four: {fit_cached:.2f} s with the caches, {fit_plain:.2f} s without)")
+    print(f"  {'process':<11} {'dims':>4} {'p':>2} {'cached fr/s':>12} {'kd-tree fr/s':>13}"
+          f" {'brute fr/s':>11} {'vs tree':>8} {'vs brute':>9} {'searched':>9}"
+          f" {'fallbacks':>10} {'= brute':>8} {'= tree to':>10}")
+    totals = dict.fromkeys(SEARCHES, 0.0)
+    for (label, dims, order, _), model, bare, (_, _, _, observed) in zip(PROCESSES, models, plain, data,
+                                                                        strict=True):
+        rates, results = {}, {}
+        for search in SEARCHES:
             start = time.process_time()
-            lgb_generate(model, n_frames, rng=1, observed_columns=observed,
-                         neighbour_search=search)
+            results[search] = lgb_generate(model if search == "cached" else bare, n_frames, rng=1,
+                                           observed_columns=observed, neighbour_search=search)
             elapsed = time.process_time() - start
             totals[search] += elapsed
             rates[search] = n_frames / elapsed
-        print(f"  {label:<11} {dims:>4} {order:>2} {rates['kdtree']:>13,.0f} "
-              f"{rates['brute']:>11,.0f} {rates['kdtree'] / rates['brute']:>8.1f}x")
-    print(f"  all four processes, {n_frames} frames: kd-tree {totals['kdtree']:.2f} s, "
-          f"brute force {totals['brute']:.2f} s (CPU time of this process, one thread)")
+        cached = results["cached"]
+        same = np.array_equal(cached.frames, results["brute"].frames) and np.array_equal(
+            cached.source, results["brute"].source)
+        differ = (cached.frames != results["kdtree"].frames).any(axis=1)
+        agree = int(differ.argmax()) if differ.any() else n_frames  # frames equal to the tree's
+        searched = cached.searches / (n_frames - order)
+        fallbacks = cached.fallbacks / max(cached.searches, 1)
+        print(f"  {label:<11} {dims:>4} {order:>2} {rates['cached']:>12,.0f} "
+              f"{rates['kdtree']:>13,.0f} {rates['brute']:>11,.0f} "
+              f"{rates['cached'] / rates['kdtree']:>7.1f}x {rates['cached'] / rates['brute']:>8.1f}x"
+              f" {searched:>9.1%} {fallbacks:>10.2%} {'yes' if same else 'NO':>8} {agree:>10}")
+    print(f"  all four processes, {n_frames} frames, generation: cached {totals['cached']:.2f} s, "
+          f"kd-tree {totals['kdtree']:.2f} s, brute force {totals['brute']:.2f} s "
+          "(CPU time of this process, one thread)")
+    print("  fit + generation: " + ", ".join(
+        f"{search} {fits[search]:.2f} + {totals[search]:.2f} = {fits[search] + totals[search]:.2f} s"
+        for search in SEARCHES))
 
 
 def statistics(n_frames: int, lowpass_hz: float | None) -> None:

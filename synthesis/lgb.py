@@ -5,13 +5,13 @@ Markov chain of order ``p`` over the states ``Y_t = (X_t, X_{t-1}, ..., X_{t-p+1
 (``X_t`` a D-dimensional frame, e.g. the 3D head position). One step, from the current
 *generated* state ``y``:
 
-1. **Neighbourhood.** Find the observed states ``Y_i`` near ``y`` with a kd-tree
-   (:class:`scipy.spatial.cKDTree`). The radius adapts so the neighbourhood holds between
+1. **Neighbourhood.** Find the observed states ``Y_i`` nearest to ``y`` (see *Neighbour
+   search* below for how). The radius adapts so the neighbourhood holds between
    ``k_min = 50`` and ``k_max = 100`` observations: a global radius ``r0`` (the median,
    over the observed states, of the distance to their ``(k_min + k_max) / 2``-th nearest
    observed state) is used where it holds between ``k_min`` and ``k_max`` states; where it
    holds fewer it grows to the ``k_min``-th neighbour, where it holds more it shrinks to the
-   ``k_max``-th. This is one ``query(y, k=k_max)`` per step, and unlike a fixed ``k`` it
+   ``k_max``-th. This needs the ``k_max`` nearest states per step, and unlike a fixed ``k`` it
    keeps the neighbourhood size tied to the local density of the data, while unlike a pure
    radius search it can neither be empty (far from the data) nor huge (in dense, repeated
    postures). The neighbourhood is therefore never empty: at least
@@ -36,16 +36,61 @@ Markov chain of order ``p`` over the states ``Y_t = (X_t, X_{t-1}, ..., X_{t-p+1
    ``Y_{t+1} = (X_{t+1}, X_t, ..., X_{t-p+2})``.
 
 The output can have any length, independent of the input's. The loop over generated frames
-is inherent to a Markov chain; the per-step work is one kd-tree query and a few numpy
+is inherent to a Markov chain; the per-step work is one neighbour search and a few numpy
 operations on at most ``k_max x D`` numbers, and all random numbers are drawn up front
 from the one :class:`numpy.random.Generator`, so the same seed gives the same output.
 
-The grid-and-kernel step is written by hand: no library implements the LGB; the
-neighbour search is scipy's.
+Neighbour search
+----------------
+Three searches find the ``k_max`` nearest states, at the same distances bit for bit (the
+hand-written distances add the squared coordinates in the order of scipy's
+``sqeuclidean_distance_double``: 4 accumulators over blocks of 4 coordinates, then the
+rest); they differ only in how they order states at exactly equal distances (below):
+
+* ``"kdtree"``: one :meth:`scipy.spatial.cKDTree.query` per step, ``k = k_max``.
+* ``"brute"``: the distances to every observed state; the benchmark's baseline.
+* ``"cached"`` (the default), an exact shortcut through the kd-tree's work:
+  :func:`lgb_fit` stores, with one batched tree query, the ``K`` nearest observed states of
+  every observed state ``s``, sorted by their distance ``a_j`` to ``s`` (``K`` = 300 for
+  ``p = 1`` and ``k_max = 100``, none by default for ``p > 1``; ``8 S K`` bytes, e.g. 20 MB
+  for ``S = 8400``, capped at 200 MiB). A step
+  keeps an *anchor* ``s`` near ``y`` (the observed state that follows the drawn neighbour
+  along its path) and computes the distances from ``y`` to a prefix ``j < P`` of the
+  anchor's list. Let ``R`` be the radius that decides the neighbourhood among them (the
+  ``k_max``-th smallest distance if ``r0`` holds ``k_max`` of them, else the larger of
+  ``r0`` and the ``k_min``-th) and ``delta = |y - s|``. By the triangle inequality a state
+  ``z`` outside the prefix lies at ``|z - y| >= |z - s| - delta >= a_P - delta``; so if
+  ``R + delta < a_P`` (with a relative margin of 1e-9, far above rounding), every state
+  within ``R`` of ``y`` is in the prefix, and the neighbourhood found in it is the true
+  one. ``P`` adapts to what the previous steps needed (a second pass takes exactly the
+  prefix the first one shows needed); where even the whole list cannot certify the
+  result, the kd-tree answers (the *fallbacks*; under 0.2 % of the searches on the
+  benchmark's data). States met again -- the chain revisits the same barycentres, on
+  half to nine tenths of the steps of the order-1 processes in ``bench/bench_lgb.py`` --
+  reuse the neighbourhood, kernel and grid computed the first time (a memo of up to
+  64 MiB per generation), which are functions of the state's bits alone, so this is
+  exact too.
+
+States at exactly equal distances are frequent. A closed trajectory
+(:mod:`synthesis.transitions`) passes several times through the last frames of each
+sequence, one per transition, so each of those states appears once per successor; and for
+``p = 1`` a frame averaged from a cell of two successors is, often to the last bit,
+equidistant from both. The tree orders ties as its heap leaves them and keeps an arbitrary
+subset of those tied at the ``k_max``-th distance, which no other search can reproduce;
+``"cached"`` and ``"brute"`` order ties by row of ``states``, so those two always agree bit
+for bit, and agree with ``"kdtree"`` up to the first step where two neighbours tie.
+
+The grid-and-kernel step and the cached search are written by hand: no library implements
+the LGB, and no k-nearest-neighbour library reuses one query's work for the next or
+certifies a candidate list; :class:`~scipy.spatial.cKDTree` builds the tree and answers
+the batched queries and the fallbacks. Each step is sequential, so the loop is plain
+Python over small numpy arrays, written to keep the number of numpy calls low (each costs
+about a microsecond).
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal
@@ -56,7 +101,12 @@ from scipy.spatial import cKDTree
 
 __all__ = ["LgbModel", "LgbResult", "lgb_fit", "lgb_generate", "lgb_resample"]
 
-NeighbourSearch = Literal["kdtree", "brute"]
+NeighbourSearch = Literal["cached", "kdtree", "brute"]
+
+N_CANDIDATES = 256  # least K of the candidate cache for p = 1 (default: the larger of this and 3 k_max)
+CACHE_BYTES = 200 * 2**20  # cap of the cache, S x K x 8 bytes
+MEMO_BYTES = 64 * 2**20  # cap of the memo of revisited states in one generation
+_SAFETY = 1e-9  # relative margin of the cache's certificate, far above rounding errors
 
 
 @dataclass(frozen=True, eq=False)
@@ -81,6 +131,19 @@ class LgbModel:
         The global neighbourhood radius ``r0`` (see the module docstring).
     tree : scipy.spatial.cKDTree
         Over ``states``.
+    states_t : float array of shape (p * D, S)
+        ``states`` transposed (C-contiguous), for the hand-written distances.
+    candidates : int32 array of shape (S, K), or None
+        The candidate cache of the ``"cached"`` search: row ``s`` lists the ``K`` observed
+        states nearest to state ``s``, nearest first (the first is ``s`` or a duplicate of
+        it). None when disabled.
+    limits : float32 array of shape (S, K + 1), file unit, or None
+        ``limits[s, j]`` is a lower bound (float32 rounded down) of the distance from state
+        ``s`` to ``candidates[s, j]``; ``limits[s, K]`` bounds the distance to any state
+        outside ``candidates[s]`` (``inf`` when ``K = S``).
+    next_state : int array of shape (S,)
+        An observed state equal to the state that follows state ``i`` along its path,
+        ``(X_{i+1}, X_i, ..., X_{i-p+2})`` (``i`` itself where the path ends there).
     """
 
     frames: np.ndarray
@@ -92,6 +155,10 @@ class LgbModel:
     k_max: int
     radius: float
     tree: cKDTree
+    states_t: np.ndarray
+    candidates: np.ndarray | None
+    limits: np.ndarray | None
+    next_state: np.ndarray
 
     @property
     def n_dims(self) -> int:
@@ -118,12 +185,20 @@ class LgbResult:
         Neighbourhood size at each step (0 for the first ``p`` frames).
     cell_sizes : int array of shape (N,)
         Number of successors averaged into each frame (0 for the first ``p`` frames).
+    searches : int
+        Steps whose neighbourhood was searched: all of them, except, with ``"cached"``,
+        those from a state already met (whose neighbourhood, kernel and grid are reused).
+    fallbacks : int
+        Searches of ``"cached"`` that the candidate cache could not certify, done by the
+        kd-tree instead (0 for the other searches).
     """
 
     frames: np.ndarray
     source: np.ndarray
     neighbours: np.ndarray
     cell_sizes: np.ndarray
+    searches: int = 0
+    fallbacks: int = 0
 
 
 def _check_int(name: str, value: object, minimum: int) -> int:
@@ -156,6 +231,74 @@ def _check_fit(frames: np.ndarray, paths: Sequence[np.ndarray] | None, order: in
     return frames, checked, order
 
 
+def _sum_rows_as_tree(squares: np.ndarray) -> np.ndarray:
+    """Sum (m, n) squared differences over the m coordinates in cKDTree's order.
+
+    scipy's ``sqeuclidean_distance_double`` adds coordinate ``j`` into accumulator ``j % 4``
+    over the blocks of 4, sums the 4 accumulators left to right, then adds the remaining
+    coordinates one by one. For ``m < 8`` that is a plain left-to-right sum. Rows of
+    ``squares`` are overwritten. Returns the (n,) squared distances, bit-equal to the tree's.
+    """
+    m = squares.shape[0]
+    if m < 8:
+        return np.add.reduce(squares, axis=0)
+    last = m // 4 * 4 - 4  # first row of the last full block, which ends up holding the sums
+    for block in range(4, last + 1, 4):
+        np.add(squares[block - 4:block], squares[block:block + 4], out=squares[block:block + 4])
+    return np.add.reduce(squares[last:], axis=0)
+
+
+def _squared_distances(points_t: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Squared distances (n,) from ``y`` (m,) to the columns of ``points_t`` (m, n), as the tree."""
+    squares = points_t - y[:, None]
+    np.multiply(squares, squares, out=squares)
+    return _sum_rows_as_tree(squares)
+
+
+def _first_k(d2: np.ndarray, k: int) -> np.ndarray:
+    """Positions of the ``k`` smallest ``d2``, by distance then position (ties included)."""
+    if k < len(d2):
+        threshold = d2[d2.argpartition(k - 1)[k - 1]]
+        inside = (d2 <= threshold).nonzero()[0]  # every tie at the k-th, in position order
+        return inside[d2[inside].argsort(kind="stable")[:k]]
+    return d2.argsort(kind="stable")
+
+
+def _build_cache(tree: cKDTree, states: np.ndarray, n_candidates: int,
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """The candidate cache: the K nearest states of each state and their distance bounds."""
+    n_states = states.shape[0]
+    candidates = np.empty((n_states, n_candidates), dtype=np.int32)
+    limits = np.empty((n_states, n_candidates + 1), dtype=np.float32)
+    chunk = max(1, 2**20 // n_candidates)  # bounds the query's temporary arrays
+    for lo in range(0, n_states, chunk):
+        distances, rows = tree.query(states[lo:lo + chunk], k=n_candidates if n_candidates > 1
+                                     else [1])
+        candidates[lo:lo + chunk] = rows
+        if n_candidates == n_states:
+            distances = np.column_stack([distances, np.full(len(distances), np.inf)])
+        else:  # a state outside the list lies at least as far as the K-th
+            distances = np.column_stack([distances, distances[:, -1]])
+        bounds = distances.astype(np.float32)
+        above = bounds > distances
+        bounds[above] = np.nextafter(bounds[above], np.float32(0))  # round down
+        limits[lo:lo + chunk] = bounds
+    return candidates, limits
+
+
+def _next_states(state_frames: np.ndarray, successor_frames: np.ndarray) -> np.ndarray:
+    """For each pair, a state holding the frames of the state that follows it (or itself)."""
+    n_states = len(state_frames)
+    following = np.column_stack([successor_frames, state_frames[:, :-1]])
+    keys, inverse = np.unique(np.concatenate([state_frames, following]), axis=0,
+                              return_inverse=True)
+    inverse = inverse.reshape(-1)
+    holder = np.full(len(keys), -1, dtype=np.intp)
+    holder[inverse[:n_states][::-1]] = np.arange(n_states)[::-1]  # lowest state per key
+    nxt = holder[inverse[n_states:]]
+    return np.where(nxt >= 0, nxt, np.arange(n_states))
+
+
 def lgb_fit(
     frames: np.ndarray,
     paths: Sequence[np.ndarray] | None = None,
@@ -163,6 +306,7 @@ def lgb_fit(
     order: int = 1,
     k_min: int = 50,
     k_max: int = 100,
+    n_candidates: int | None = None,
 ) -> LgbModel:
     """Collect the observed (state, successor) pairs of order ``p`` and index them.
 
@@ -179,6 +323,16 @@ def lgb_fit(
     k_min, k_max : int
         Bounds of the neighbourhood size (50 and 100 in the paper), capped at the number
         of observed states.
+    n_candidates : int, optional
+        ``K``, states per entry of the candidate cache of the ``"cached"`` search (default
+        ``max(256, 3 k_max)`` for ``p = 1``, none above: a state of several frames lies
+        farther from the data, certifying it takes ~1,000 candidates, and building those
+        costs more than the tree's queries they save; capped at ``S`` and at 200 MiB for the cache's ``8 S K``
+        bytes); 0 disables the cache. Building it is one batched kd-tree query of ``K``
+        neighbours per observed state, which costs about as much as generating ``S``
+        frames: a larger ``K`` certifies more steps from the cache, but on 200 fps data
+        (``S`` ~ 8,000) the fit then costs more than the generation saves
+        (``bench/bench_lgb.py`` prints both).
 
     Returns
     -------
@@ -191,6 +345,8 @@ def lgb_fit(
     ([[1.0, 0.0], [2.0, 1.0]], [2, 3])
     """
     frames, paths, order = _check_fit(frames, paths, order, k_min, k_max)
+    if n_candidates is not None:
+        _check_int("n_candidates", n_candidates, 0)
     rows = [
         sliding_window_view(path, order + 1)  # (n - p, p + 1): X_{i-p+1} .. X_i, X_{i+1}
         for path in paths
@@ -199,7 +355,7 @@ def lgb_fit(
     if not rows:
         raise ValueError(f"no path is longer than `order` = {order}: no observed succession")
     pairs = np.unique(np.concatenate(rows, axis=0), axis=0)
-    state_frames = pairs[:, -2::-1]  # newest first
+    state_frames = np.ascontiguousarray(pairs[:, -2::-1])  # newest first
     successor_frames = pairs[:, -1]
     states = frames[state_frames].reshape(len(pairs), -1)
     n_states = states.shape[0]
@@ -207,16 +363,26 @@ def lgb_fit(
     tree = cKDTree(states)
     k_mid = (k_min + k_max) // 2
     distances, _ = tree.query(states, k=[k_mid])
+    if n_candidates is None:
+        n_candidates = max(N_CANDIDATES, 3 * k_max) if order == 1 else 0
+    n_candidates = min(n_candidates, n_states, CACHE_BYTES // (8 * n_states))
+    candidates = limits = None
+    if n_candidates > k_max or n_candidates == n_states:
+        candidates, limits = _build_cache(tree, states, n_candidates)
     return LgbModel(
         frames=frames,
         states=states,
-        state_frames=np.ascontiguousarray(state_frames),
+        state_frames=state_frames,
         successor_frames=successor_frames,
         order=order,
         k_min=k_min,
         k_max=k_max,
         radius=float(np.median(distances)),
         tree=tree,
+        states_t=np.ascontiguousarray(states.T),
+        candidates=candidates,
+        limits=limits,
+        next_state=_next_states(state_frames, successor_frames),
     )
 
 
@@ -228,12 +394,37 @@ def _as_generator(rng: np.random.Generator | int | None) -> np.random.Generator:
     raise ValueError(f"`rng` must be a numpy Generator, an integer seed or None, got {rng!r}")
 
 
-def _brute_force_query(states: np.ndarray, y: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
-    """The baseline for the kd-tree: distances to every state, then the k smallest."""
-    distances = np.sqrt(np.square(states - y).sum(axis=1))
-    nearest = np.argpartition(distances, k - 1)[:k] if k < len(distances) else np.arange(k)
-    nearest = nearest[np.lexsort((nearest, distances[nearest]))]  # as the tree: by distance
-    return distances[nearest], nearest
+def _brute_force_query(states_t: np.ndarray, y: np.ndarray, k: int,
+                       ) -> tuple[np.ndarray, np.ndarray]:
+    """The baseline: distances to every state, then the k smallest (by distance, then row)."""
+    d2 = _squared_distances(states_t, y)
+    nearest = _first_k(d2, k)
+    return np.sqrt(d2[nearest]), nearest
+
+
+def _tree_query(tree: cKDTree, states_t: np.ndarray, y: np.ndarray, k: int,
+                upper: float = np.inf) -> tuple[np.ndarray, np.ndarray]:
+    """The k nearest states by distance, then row, from the tree; ``upper`` bounds the k-th.
+
+    The tree orders equal distances by its heap, not by row, and keeps an arbitrary subset
+    of the states tied at the k-th distance; asking for one more neighbour shows whether
+    such a tie exists, and then for more until the ties are all in.
+    """
+    n_states = states_t.shape[1]
+    n = min(k + 1, n_states)
+    while True:
+        _, rows = tree.query(y, k=n if n > 1 else [1], distance_upper_bound=upper)
+        rows = rows[rows < n_states]  # absent beyond `upper`
+        if len(rows) < k:  # `upper` was below the k-th distance (it is not meant to be)
+            upper = np.inf
+            continue
+        d2 = _squared_distances(states_t.take(rows, axis=1), y)
+        order = np.lexsort((rows, d2))
+        if len(rows) < n or n == n_states or d2[order[-1]] > d2[order[k - 1]]:
+            break
+        n = min(2 * n, n_states)
+    order = order[:k]
+    return np.sqrt(d2[order]), rows[order]
 
 
 def lgb_generate(
@@ -243,7 +434,7 @@ def lgb_generate(
     rng: np.random.Generator | int | None = None,
     subdivisions: int = 3,
     observed_columns: Sequence[int] = (),
-    neighbour_search: NeighbourSearch = "kdtree",
+    neighbour_search: NeighbourSearch = "cached",
     start: int | None = None,
 ) -> LgbResult:
     """Generate ``n_frames`` frames of a new trajectory with the LGB (section 5.2.1).
@@ -261,8 +452,16 @@ def lgb_generate(
     observed_columns : sequence of int
         Columns (of ``D``) copied from the drawn observed successor instead of averaged
         over the cell.
-    neighbour_search : {"kdtree", "brute"}
-        ``"brute"`` computes distances to every observed state: the benchmark's baseline.
+    neighbour_search : {"cached", "kdtree", "brute"}
+        How the ``k_max`` nearest observed states are found; all three find the same
+        states at the same distances. ``"cached"`` (the default) searches the candidate
+        cache of :func:`lgb_fit` and falls back to the kd-tree where it cannot certify
+        the result; ``"kdtree"`` queries the kd-tree at every step; ``"brute"`` computes
+        the distances to every observed state (the benchmark's baseline). ``"cached"``
+        and ``"brute"`` order states at equal distances by row, so they give the same
+        output; ``"kdtree"`` orders them as the tree's heap leaves them, so it parts from
+        the other two at the first step where two neighbours tie (see the module
+        docstring).
     start : int, optional
         Index of the observed state the chain starts from; drawn at random by default.
 
@@ -281,10 +480,9 @@ def lgb_generate(
     """
     n_frames = _check_int("n_frames", n_frames, 1)
     subdivisions = _check_int("subdivisions", subdivisions, 1)
-    if neighbour_search not in ("kdtree", "brute"):
-        raise ValueError(
-            f"`neighbour_search` must be 'kdtree' or 'brute', got {neighbour_search!r}"
-        )
+    if neighbour_search not in ("cached", "kdtree", "brute"):
+        raise ValueError(f"`neighbour_search` must be 'cached', 'kdtree' or 'brute', got "
+                         f"{neighbour_search!r}")
     n_dims, order = model.n_dims, model.order
     if subdivisions**n_dims >= 2**53:
         raise ValueError(
@@ -301,64 +499,175 @@ def lgb_generate(
         raise ValueError(f"`start` must lie in [0, {model.n_states}), got {start!r}")
     uniforms = rng.random(n_frames)
 
-    out = np.empty((n_frames, n_dims))
-    source = np.empty(n_frames, dtype=np.int64)
-    neighbours = np.zeros(n_frames, dtype=np.int64)
-    cell_sizes = np.zeros(n_frames, dtype=np.int64)
     first = model.state_frames[start, ::-1][:n_frames]  # oldest first
-    out[: len(first)] = model.frames[first]
-    source[: len(first)] = first
-
-    states, successors = model.states, model.frames[model.successor_frames]
-    successor_frames, tree = model.successor_frames, model.tree
+    states_t, successors = model.states_t, model.frames[model.successor_frames]
+    successor_frames, tree, next_state = model.successor_frames, model.tree, model.next_state
     k_min, k_max, radius0 = model.k_min, model.k_max, model.radius
     half_cells = subdivisions / 2.0
     tiny = np.finfo(np.float64).tiny
     ceiling = float(subdivisions - 1)
     powers = float(subdivisions) ** np.arange(n_dims)
     ones = np.ones(k_max)
-    state = model.states[start].copy()
+    magnitudes = np.empty((n_dims, k_max))
     k_query = k_max if k_max > 1 else [1]  # an int k of 1 would return scalars
-    brute = neighbour_search == "brute"
-    # Ufunc reductions, take() and dot products with ones instead of the ndarray methods:
-    # this loop runs once per generated frame, and the methods' wrappers would cost as much
-    # as the arithmetic on ~100 x D numbers.
-    maximum, minimum = np.maximum.reduce, np.minimum
+    search = neighbour_search
+    candidates, limits = model.candidates, model.limits
+    if search == "cached" and candidates is None:
+        search = "tree"  # no cache: the tree at every step, with the cache's tie order
+    if search == "cached":
+        n_cached = candidates.shape[1]
+        m = states_t.shape[0]
+        last = m // 4 * 4 - 4 if m >= 8 else 0  # see _sum_rows_as_tree
+        blocks = [(b - 4, b, b + 4) for b in range(4, last + 1, 4)]
+        n_top = min(n_cached, k_max + 1)
+        prefix = n_top
+    memo: dict[bytes, list] = {}
+    memo_size = MEMO_BYTES // (24 * k_max + 400) if neighbour_search == "cached" else 0
+    state = model.states[start]
+    key = state.tobytes()  # the state's bytes: newest frame first
+    tail = (order - 1) * n_dims * 8  # bytes of a state that stay in the next one
+    anchor = start
+    fallbacks = searches = 0
+    frames, chosen_states, sizes, cell_counts = [], [], [], []
+    uniform = uniforms.tolist()
+    sqrt, frombuffer = math.sqrt, np.frombuffer
+    add_reduce, maximum, count_nonzero = np.add.reduce, np.maximum.reduce, np.count_nonzero
+    # Ufunc calls with `out`, take() and dot products with ones instead of the ndarray
+    # methods: this loop runs once per generated frame, and the wrappers and temporaries
+    # would cost as much as the arithmetic on ~100 x D numbers.
     for t in range(order, n_frames):
-        if brute:
-            distances, nearest = _brute_force_query(states, state, k_max)
-        else:
-            distances, nearest = tree.query(state, k=k_query)
-        k = min(max(int(distances.searchsorted(radius0, side="right")), k_min), k_max)
-        if k < len(distances):
-            distances, nearest = distances[:k], nearest[:k]
-        radius = distances[-1]
-        if radius > 0:
-            cumulative = np.exp(distances * distances * (-0.5 / (radius * radius))).cumsum()
-        else:  # every neighbour duplicates the current state
-            cumulative = np.arange(1.0, k + 1.0)
-        drawn = min(int(cumulative.searchsorted(uniforms[t] * cumulative[-1], side="right")),
-                    k - 1)
-        succ = successors.take(nearest, axis=0)
-        deviation = succ - (ones[:k] @ succ) / k
-        half_width = maximum(np.abs(deviation), axis=0)
-        scale = half_cells / np.maximum(half_width, tiny)
-        # Cell index per dimension in 0 .. subdivisions - 1 across [-half_width, half_width],
-        # folded into one exact integer code per successor (a float, < 2^53).
-        codes = minimum(np.floor(deviation * scale + half_cells), ceiling) @ powers
-        members = (codes == codes[drawn]).nonzero()[0]
-        n_members = len(members)
-        frame = (ones[:n_members] @ succ.take(members, axis=0)) / n_members
+        entry = memo.get(key) if memo_size else None
+        if entry is None:
+            searches += 1
+            if tail:
+                state = frombuffer(key)
+            if search == "cached":
+                row, bound = candidates[anchor], limits[anchor]
+                column = state[:, None]
+                for scan in range(2):  # a second pass over the prefix the first one shows needed
+                    squares = states_t.take(row[:prefix], axis=1)
+                    np.subtract(squares, column, out=squares)
+                    np.multiply(squares, squares, out=squares)
+                    for lo, mid, hi in blocks:
+                        np.add(squares[lo:mid], squares[mid:hi], out=squares[mid:hi])
+                    d2 = add_reduce(squares[last:], axis=0)
+                    ranked = d2.argsort()
+                    top = ranked[:n_top]
+                    d2_top = d2.take(top)
+                    distances = np.sqrt(d2_top[:k_max])
+                    # The radius that decides the neighbourhood: the k_max-th distance if
+                    # r0 holds k_max states, else r0 or the k_min-th distance, if larger.
+                    inside = int(distances.searchsorted(radius0, "right"))
+                    kth = float(distances[k_max - 1])
+                    if inside < k_max:
+                        kth = max(radius0, float(distances[k_min - 1]))
+                    ball = kth + sqrt(d2[0])  # row[0] duplicates the anchor
+                    if ball < float(bound[prefix]) * (1.0 - _SAFETY):
+                        break
+                    need = int(bound[:n_cached].searchsorted(ball / (1.0 - _SAFETY), "right"))
+                    if scan or need >= n_cached:
+                        scan = 2  # not certified
+                        break
+                    prefix = need + 1
+                if scan < 2:
+                    # the next step's first pass: a margin over what this one needed
+                    need = int(bound[:n_cached].searchsorted(ball / (1.0 - _SAFETY), "right"))
+                    prefix = min(n_cached, max(n_top, need + (need >> 2) + 32))
+                    # Ties among the k nearest, or across the k-th: by distance, then row.
+                    k = k_min if inside < k_min else k_max if inside > k_max else inside
+                    pairs = min(k + 1, n_top)
+                    if count_nonzero(d2_top[1:pairs] == d2_top[:pairs - 1]):
+                        end, tied = k, d2_top[k - 1]
+                        while end < len(d2) and d2[ranked[end]] == tied:
+                            end += 1
+                        head = ranked[:end]
+                        sort_key = np.empty(end, dtype=np.complex128)  # sorts as (real, imag)
+                        sort_key.real = d2.take(head)
+                        sort_key.imag = row.take(head)
+                        nearest = row.take(head.take(sort_key.argsort()[:k]))
+                    else:
+                        nearest = row.take(top[:k])
+                    distances = distances[:k]  # (the k computed below is this k again)
+                else:
+                    fallbacks += 1
+                    kth = float(distances[k_max - 1])  # bounds the true k_max-th distance
+                    upper = kth * (1.0 + _SAFETY) if kth > 1e-150 else np.inf
+                    distances, nearest = _tree_query(tree, states_t, state, k_max, upper)
+            elif search == "kdtree":
+                distances, nearest = tree.query(state, k=k_query)
+            elif search == "tree":
+                fallbacks += 1
+                distances, nearest = _tree_query(tree, states_t, state, k_max)
+            else:
+                distances, nearest = _brute_force_query(states_t, state, k_max)
+            k = int(distances.searchsorted(radius0, "right"))
+            k = k_min if k < k_min else k_max if k > k_max else k
+            if k < len(distances):
+                distances, nearest = distances[:k], nearest[:k]
+            radius = float(distances[-1])
+            if radius > 0:
+                cumulative = distances * distances
+                np.multiply(cumulative, -0.5 / (radius * radius), out=cumulative)
+                np.exp(cumulative, out=cumulative)
+                np.add.accumulate(cumulative, out=cumulative)
+            else:  # every neighbour duplicates the current state
+                cumulative = np.arange(1.0, k + 1.0)
+            deviation = successors.take(nearest, axis=0)
+            mean = ones[:k] @ deviation
+            np.divide(mean, float(k), out=mean)
+            np.subtract(deviation, mean, out=deviation)
+            # half-widths, reduced along a transposed copy (the contiguous axis is faster)
+            scale = maximum(np.abs(deviation.T, out=magnitudes[:, :k]), axis=1)
+            np.maximum(scale, tiny, out=scale)
+            np.divide(half_cells, scale, out=scale)
+            # Cell index per dimension in 0 .. subdivisions - 1 across [-half_width,
+            # half_width], folded into one exact integer code per successor (a float < 2^53).
+            np.multiply(deviation, scale, out=deviation)
+            np.add(deviation, half_cells, out=deviation)
+            np.floor(deviation, out=deviation)
+            np.minimum(deviation, ceiling, out=deviation)
+            codes = deviation @ powers
+            entry = [cumulative, float(cumulative[-1]), codes, nearest, k, {}]
+            if len(memo) < memo_size:
+                memo[key] = entry
+        cumulative, total, codes, nearest, k, cells = entry
+        drawn = int(cumulative.searchsorted(uniform[t] * total, "right"))
+        if drawn >= k:
+            drawn = k - 1
+        code = codes[drawn]
+        cell = cells.get(code)
+        if cell is None:
+            members = successors.take(nearest[codes == code], axis=0)
+            n_members = len(members)
+            cells[code] = cell = ((ones[:n_members] @ members) / n_members, n_members)
+        frame, n_members = cell
+        chosen = nearest[drawn]
         if observed.size:
-            frame[observed] = succ[drawn, observed]
-        out[t] = frame
-        source[t] = successor_frames[nearest[drawn]]
-        neighbours[t] = k
-        cell_sizes[t] = n_members
-        if order > 1:
-            state[n_dims:] = state[:-n_dims].copy()
-        state[:n_dims] = frame
-    return LgbResult(frames=out, source=source, neighbours=neighbours, cell_sizes=cell_sizes)
+            frame = frame.copy()
+            frame[observed] = successors[chosen, observed]
+        frames.append(frame)
+        chosen_states.append(chosen)
+        sizes.append(k)
+        cell_counts.append(n_members)
+        anchor = next_state[chosen]
+        if tail:
+            key = frame.tobytes() + key[:tail]
+        else:
+            key, state = frame.tobytes(), frame
+
+    out = np.empty((n_frames, n_dims))
+    source = np.empty(n_frames, dtype=np.int64)
+    neighbours = np.zeros(n_frames, dtype=np.int64)
+    cell_sizes = np.zeros(n_frames, dtype=np.int64)
+    out[: len(first)] = model.frames[first]
+    source[: len(first)] = first
+    if frames:
+        out[order:] = frames
+        source[order:] = successor_frames[np.asarray(chosen_states, dtype=np.intp)]
+        neighbours[order:] = sizes
+        cell_sizes[order:] = cell_counts
+    return LgbResult(frames=out, source=source, neighbours=neighbours, cell_sizes=cell_sizes,
+                     searches=searches, fallbacks=fallbacks)
 
 
 def lgb_resample(
@@ -372,12 +681,14 @@ def lgb_resample(
     rng: np.random.Generator | int | None = None,
     subdivisions: int = 3,
     observed_columns: Sequence[int] = (),
-    neighbour_search: NeighbourSearch = "kdtree",
+    neighbour_search: NeighbourSearch = "cached",
 ) -> LgbResult:
     """Fit and generate in one call: :func:`lgb_fit` then :func:`lgb_generate`.
 
-    Parameters are those of the two functions; ``frames`` is (M, D) in the file unit.
+    Parameters are those of the two functions; ``frames`` is (M, D) in the file unit. The
+    candidate cache is built only for the ``"cached"`` search.
     """
-    model = lgb_fit(frames, paths, order=order, k_min=k_min, k_max=k_max)
+    model = lgb_fit(frames, paths, order=order, k_min=k_min, k_max=k_max,
+                    n_candidates=None if neighbour_search == "cached" else 0)
     return lgb_generate(model, n_frames, rng=rng, subdivisions=subdivisions,
                         observed_columns=observed_columns, neighbour_search=neighbour_search)

@@ -333,7 +333,7 @@ def resample_trajectories(
     rng: np.random.Generator | int | None = None,
     transition_length: int | None = None,
     neighbours: tuple[int, int] | None = None,
-    neighbour_search: NeighbourSearch = "kdtree",
+    neighbour_search: NeighbourSearch = "cached",
     lowpass_hz: float | None = None,
 ) -> ResampledTrajectories:
     """New trajectories of one emotion: closed trajectories, then the four LGB processes.
@@ -354,7 +354,9 @@ def resample_trajectories(
         The paper's data was at 200 fps, where 100 observations span about half a second
         of one pass; on small 30 fps sets fewer (e.g. ``(8, 15)``, the same time span)
         keep the spread of the positions better but copy more (see the report).
-    neighbour_search : {"kdtree", "brute"}
+    neighbour_search : {"cached", "kdtree", "brute"}
+        How the LGB finds neighbourhoods (:mod:`synthesis.lgb`); the same neighbours
+        either way, ordered differently only where two lie at exactly equal distances.
     lowpass_hz : float, optional
         Cut-off of a zero-phase Butterworth low-pass applied to the generated targets
         (not to the observed root samples). Not in the paper, off by default: each LGB
@@ -378,7 +380,8 @@ def resample_trajectories(
     targets: dict[str, np.ndarray] = {}
     for process, stream in zip(PROCESSES, rng.spawn(len(PROCESSES)), strict=True):
         model = lgb_fit(closed.frames[:, process.columns], closed.paths, order=process.order,
-                        k_min=k_min, k_max=k_max)
+                        k_min=k_min, k_max=k_max,
+                        n_candidates=None if neighbour_search == "cached" else 0)
         result = lgb_generate(model, int(n_frames), rng=stream,
                               observed_columns=process.observed_columns,
                               neighbour_search=neighbour_search)

@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy.spatial import cKDTree
 
-from synthesis.lgb import lgb_fit, lgb_generate, lgb_resample
+from synthesis.lgb import _squared_distances, lgb_fit, lgb_generate, lgb_resample
+from synthesis.transitions import close_trajectories
 
 
 @pytest.fixture
@@ -121,6 +123,114 @@ def test_kdtree_and_brute_force_search_agree(seed: int) -> None:
     np.testing.assert_array_equal(tree.source, brute.source)
 
 
+def _closed_sinusoids(dims: int, seed: int = 3) -> tuple[np.ndarray, list[np.ndarray]]:
+    """Three smooth random sequences closed by transitions: many duplicate states."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(600) / 100.0
+    sequences = []
+    for _ in range(3):
+        freq, phase = rng.uniform(0.3, 2.0, (3, dims)), rng.uniform(0, 2 * np.pi, (3, dims))
+        sequences.append(np.sin(2 * np.pi * freq * t[:, None, None] + phase).sum(1) * 10)
+    closed = close_trajectories(sequences, transition_frames=60)
+    return closed.frames, list(closed.paths)
+
+
+def _assert_same(a, b) -> None:
+    np.testing.assert_array_equal(a.frames, b.frames)
+    np.testing.assert_array_equal(a.source, b.source)
+    np.testing.assert_array_equal(a.neighbours, b.neighbours)
+    np.testing.assert_array_equal(a.cell_sizes, b.cell_sizes)
+
+
+@pytest.mark.parametrize("dims", [1, 3, 5, 8, 9, 13])
+def test_hand_written_distances_are_bitwise_the_trees(dims: int) -> None:
+    # the cached and brute searches must see exactly the tree's distances, or the k
+    # selection and the kernel weights would differ in the last bits
+    rng = np.random.default_rng(dims)
+    states = rng.normal(size=(400, dims)) * rng.uniform(0.1, 50, dims) + 20
+    tree = cKDTree(states)
+    queries = states[rng.integers(400, size=50)] + rng.normal(size=(50, dims))
+    distances, rows = tree.query(queries, k=40)
+    states_t = np.ascontiguousarray(states.T)
+    for y, d, r in zip(queries, distances, rows, strict=True):
+        np.testing.assert_array_equal(np.sqrt(_squared_distances(states_t.take(r, axis=1), y)), d)
+
+
+@pytest.mark.parametrize("order", [1, 3])
+def test_cached_search_equals_brute_force_on_closed_trajectories(order: int, seed: int) -> None:
+    # Closed trajectories hold duplicate states (the states before each branch, one per
+    # transition), hence neighbours at exactly equal distances: both order them by row.
+    frames, paths = _closed_sinusoids(3)
+    # (p > 1 has no cache by default: give it one, as long as the paper's head needs)
+    model = lgb_fit(frames, paths, order=order, n_candidates=None if order == 1 else 1024)
+    assert len(np.unique(model.states, axis=0)) < model.n_states
+    cached = lgb_generate(model, 3000, rng=seed, neighbour_search="cached")
+    brute = lgb_generate(model, 3000, rng=seed, neighbour_search="brute")
+    _assert_same(cached, brute)
+    if order == 1:  # the chain revisits states, which reuse their neighbourhood
+        assert cached.searches < 0.95 * (3000 - order)
+    assert cached.fallbacks <= 0.01 * cached.searches
+    assert brute.searches == 3000 - order and brute.fallbacks == 0
+
+
+def test_cached_search_equals_kdtree_where_no_distances_tie(seed: int) -> None:
+    # noisy data: no duplicate states, so the tree's order is the one by distance only
+    model = lgb_fit(_circle(noise=0.01), order=2, n_candidates=1024)
+    assert lgb_fit(_circle(noise=0.01), order=2).candidates is None  # the default for p > 1
+    cached = lgb_generate(model, 2000, rng=seed)  # the default search
+    _assert_same(cached, lgb_generate(model, 2000, rng=seed, neighbour_search="kdtree"))
+    assert cached.fallbacks <= 0.01 * cached.searches
+
+
+@pytest.mark.parametrize(("dims", "order"), [(3, 1), (6, 1), (3, 2), (3, 3)])
+def test_cached_search_falls_back_exactly_on_random_data(dims: int, order: int,
+                                                         seed: int) -> None:
+    # Gaussian noise has no structure for the cache: with a short list many searches
+    # cannot be certified and go to the tree; the result is still exact.
+    frames = np.random.default_rng(dims + order).normal(size=(1500, dims))
+    model = lgb_fit(frames, order=order, k_min=20, k_max=40, n_candidates=60)
+    cached = lgb_generate(model, 1500, rng=seed)
+    assert cached.fallbacks > 0.05 * cached.searches
+    _assert_same(cached, lgb_generate(model, 1500, rng=seed, neighbour_search="brute"))
+    if order > 1:  # (for p = 1, a frame averaged from 2 successors ties them: see below)
+        _assert_same(cached, lgb_generate(model, 1500, rng=seed, neighbour_search="kdtree"))
+    # without a cache, "cached" asks the tree at every search, in the same tie order
+    no_cache = lgb_generate(lgb_fit(frames, order=order, k_min=20, k_max=40, n_candidates=0),
+                            1500, rng=seed)
+    assert no_cache.fallbacks == no_cache.searches
+    _assert_same(cached, no_cache)
+
+
+def test_kdtree_differs_only_in_the_order_of_exact_ties(seed: int) -> None:
+    # For p = 1 a frame averaged from a cell of 2 successors is equidistant from both
+    # (to the last bit, often): the tree may list them either way, the others by row.
+    frames = np.random.default_rng(4).normal(size=(1500, 3))
+    model = lgb_fit(frames, k_min=20, k_max=40)
+    cached = lgb_generate(model, 1500, rng=seed)
+    tree = lgb_generate(model, 1500, rng=seed, neighbour_search="kdtree")
+    step = int(np.argmax((cached.frames != tree.frames).any(axis=1)))
+    assert step > 0  # they do part, at some step
+    np.testing.assert_array_equal(cached.frames[:step], tree.frames[:step])
+    state = cached.frames[step - 1]
+    distances, rows = model.tree.query(state, k=model.k_max)
+    assert np.any(distances[1:] == distances[:-1])  # where two neighbours tie exactly
+    d2 = ((model.states - state) ** 2).sum(axis=1)
+    assert set(rows) == set(np.lexsort((np.arange(model.n_states), d2))[:model.k_max])
+
+
+@pytest.mark.parametrize("n_candidates", [None, 0, 30])
+def test_cached_search_orders_exact_ties_by_row(n_candidates: int | None, seed: int) -> None:
+    # Integer positions: distinct states at exactly equal distances everywhere, including
+    # across the k_max-th neighbour; ties go by row, with or without the cache.
+    frames = np.random.default_rng(1).integers(0, 6, size=(400, 2)).astype(float)
+    model = lgb_fit(frames, k_min=8, k_max=15, n_candidates=n_candidates)
+    cached = lgb_generate(model, 1000, rng=seed)
+    _assert_same(cached, lgb_generate(model, 1000, rng=seed, neighbour_search="brute"))
+    expected_k = {0: None, 30: 30, None: 256}[n_candidates]  # default max(256, 3 k_max) < S = 400
+    assert model.candidates is None if expected_k is None else model.candidates.shape == (
+        model.n_states, expected_k)
+
+
 def test_constant_data_and_tiny_data_are_handled(seed: int) -> None:
     # zero radius (all neighbours duplicate the state) and zero spread (one cell)
     constant = lgb_resample(np.ones((80, 2)), 50, rng=seed)
@@ -128,6 +238,12 @@ def test_constant_data_and_tiny_data_are_handled(seed: int) -> None:
     # fewer observed states than k_min: the neighbourhood is capped at what there is
     tiny = lgb_resample(np.arange(12.0).reshape(6, 2), 40, rng=seed)
     assert tiny.neighbours[1:].max() == 5 and np.all(np.isfinite(tiny.frames))
+    for search in ("kdtree", "brute"):
+        np.testing.assert_array_equal(
+            lgb_resample(np.ones((80, 2)), 50, rng=seed, neighbour_search=search).frames,
+            constant.frames)
+    _assert_same(lgb_resample(np.arange(12.0).reshape(6, 2), 40, rng=seed,
+                              neighbour_search="brute"), tiny)
 
 
 @pytest.mark.parametrize(
@@ -137,6 +253,7 @@ def test_constant_data_and_tiny_data_are_handled(seed: int) -> None:
         ({"k_min": 60, "k_max": 50}, "`k_max`"),
         ({"paths": [np.array([0, 100])]}, r"`paths\[0\]`"),
         ({"paths": [np.array([0])]}, "no path is longer"),
+        ({"n_candidates": -1}, "`n_candidates`"),
     ],
 )
 def test_fit_rejects_bad_parameters(kwargs: dict, match: str) -> None:
