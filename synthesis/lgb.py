@@ -413,8 +413,11 @@ def _tree_query(tree: cKDTree, states_t: np.ndarray, y: np.ndarray, k: int,
     n_states = states_t.shape[1]
     n = min(k + 1, n_states)
     while True:
-        _, rows = tree.query(y, k=n if n > 1 else [1], distance_upper_bound=upper)
-        rows = rows[rows < n_states]  # absent beyond `upper`
+        distances, rows = tree.query(y, k=n if n > 1 else [1], distance_upper_bound=upper)
+        found = rows < n_states  # absent beyond `upper`
+        if len(rows) == n and found[-1] and not (distances[1:] == distances[:-1]).any():
+            return distances[:k], rows[:k]  # no tie: the tree's order is the one by distance
+        rows = rows[found]
         if len(rows) < k:  # `upper` was below the k-th distance (it is not meant to be)
             upper = np.inf
             continue
