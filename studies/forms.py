@@ -8,7 +8,7 @@ from django.core.files.uploadedfile import UploadedFile
 from django.core.validators import MaxValueValidator, MinValueValidator
 
 from studies.models import Clip, Study
-from studies.uploads import video_upload_check
+from studies.uploads import CheckedVideo, video_upload_check
 
 GENDER_CHOICES = [
     ("female", "Female"),
@@ -69,6 +69,8 @@ class ClipAdminForm(forms.ModelForm):
         model = Clip
         fields = "__all__"
 
+    _checked: CheckedVideo | None = None  # set by clean_video() for a newly uploaded file
+
     def clean_video(self):
         video = self.cleaned_data.get("video")
         if isinstance(video, UploadedFile):
@@ -77,13 +79,11 @@ class ClipAdminForm(forms.ModelForm):
 
     def clean(self) -> dict:
         cleaned = super().clean()
-        checked = getattr(self, "_checked", None)
-        if checked is not None and not cleaned.get("duration_s"):
-            cleaned["duration_s"] = round(checked.info.duration_s, 3)
+        if self._checked is not None and not cleaned.get("duration_s"):
+            cleaned["duration_s"] = round(self._checked.info.duration_s, 3)
         return cleaned
 
     def save(self, commit: bool = True) -> Clip:
-        checked = getattr(self, "_checked", None)
-        if checked is not None:
-            self.instance.checksum = checked.sha256
+        if self._checked is not None:
+            self.instance.checksum = self._checked.sha256
         return super().save(commit=commit)

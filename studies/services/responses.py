@@ -45,12 +45,13 @@ def response_as_dict(response: Response) -> dict:
     }
 
 
-def _same_answer(response: Response, data: dict) -> bool:
-    return (response.chosen_emotion, response.valence, response.arousal) == (
-        data["emotion"],
-        data["valence"],
-        data["arousal"],
-    )
+def _repeat_of(existing: Response, data: dict) -> tuple[Response, bool]:
+    """A second submission to an answered trial: the stored response if it is the same answer."""
+    if (existing.chosen_emotion, existing.valence, existing.arousal) == (
+        data["emotion"], data["valence"], data["arousal"]
+    ):
+        return existing, False
+    raise ServiceError("This trial was already answered differently.", status=409, code="answered")
 
 
 def response_submit(*, participant: Participant, trial_id: int, data: object) -> tuple[Response, bool]:
@@ -67,11 +68,7 @@ def response_submit(*, participant: Participant, trial_id: int, data: object) ->
         existing = Response.objects.filter(participant=participant, trial_id=trial_id).first()
         if existing is None:
             raise
-        if _same_answer(existing, _check_types(data)):
-            return existing, False
-        raise ServiceError(
-            "This trial was already answered differently.", status=409, code="answered"
-        ) from None
+        return _repeat_of(existing, _check_types(data))
 
 
 @transaction.atomic
@@ -90,9 +87,7 @@ def _submit_locked(*, participant: Participant, trial_id: int, data: object) -> 
     existing = getattr(trial, "response", None)
     data = _check_types(data)
     if existing is not None:
-        if _same_answer(existing, data):
-            return existing, False
-        raise ServiceError("This trial was already answered differently.", status=409, code="answered")
+        return _repeat_of(existing, data)
     if status not in (Participant.Status.ACTIVE, Participant.Status.ABANDONED):
         raise ServiceError(f"This session is {status}.", status=409, code="not_active")
     form = ResponseForm(data, study=participant.study)
