@@ -15,9 +15,11 @@ import numpy as np
 import pandas as pd
 
 __all__ = [
+    "NA_VALUES",
     "RATING_RANGE",
     "REQUIRED_COLUMNS",
     "load_responses",
+    "read_csv_text_factors",
 ]
 
 #: Columns of the export, in the platform's order (``too_fast`` is optional).
@@ -49,8 +51,8 @@ RATING_RANGE: tuple[int, int] = (1, 7)
 _NUMERIC = ("valence", "arousal", "response_ms", "repetition", "position", "age")
 _BOOLEAN = ("correct", "watched_to_end", "too_fast")
 _TEXT = ("study", "group", "participant", "clip", "intended_emotion", "chosen_emotion")
-# pandas' default missing-value markers, for every column but the identifiers.
-_NA_VALUES = [
+#: pandas' default missing-value markers, read in every column but the text ones.
+NA_VALUES = [
     "",
     "#N/A",
     "#N/A N/A",
@@ -117,7 +119,7 @@ valence, arousal, response_ms, watched_to_end, served_at, answered_at
         path = Path(path_or_df)
         if not path.is_file():
             raise OSError(f"responses: no such file {path}")
-        frame = _read_export(path)
+        frame = read_csv_text_factors(path, text=_TEXT, what="responses")
     else:
         raise TypeError(f"path_or_df must be a path or a pandas DataFrame, not {type(path_or_df).__name__}")
     _check_columns(frame)
@@ -142,20 +144,31 @@ valence, arousal, response_ms, watched_to_end, served_at, answered_at
     return frame.reset_index(drop=True)
 
 
-def _read_export(path: Path) -> pd.DataFrame:
-    """Read the CSV with identifier columns as text: a group or emotion named "None", "NA"
-    or "null" is a level, not a missing value (only an empty cell is missing there)."""
+def read_csv_text_factors(
+    path: str | PathLike, *, text: list[str] | tuple[str, ...], what: str
+) -> pd.DataFrame:
+    """Read a CSV whose columns ``text`` stay text; every other column reads pandas' usual
+    missing-value markers.
+
+    A factor level or identifier named "None", "NA" or "null" is a level, not a missing value,
+    and a subject id "007" is not the number 7; only an empty (or blank) cell is missing there.
+    Raises ``OSError`` for a missing file and ``ValueError`` (starting with ``what``) for a file
+    that is not a readable CSV.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise OSError(f"{path}: no such file")
     try:
         header = pd.read_csv(path, nrows=0).columns
         frame = pd.read_csv(
             path,
-            dtype={c: "string" for c in _TEXT if c in header},
+            dtype={c: "string" for c in text if c in header},
             keep_default_na=False,
-            na_values={c: _NA_VALUES for c in header if c not in _TEXT},
+            na_values={c: NA_VALUES for c in header if c not in text},
         )
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
-        raise ValueError(f"responses: {path} is not a readable CSV ({exc})") from exc
-    for column in _TEXT:
+        raise ValueError(f"{what}: {path} is not a readable CSV ({exc})") from exc
+    for column in text:
         if column in frame.columns:
             frame.loc[frame[column].str.strip() == "", column] = pd.NA
     return frame

@@ -21,35 +21,12 @@ import argparse
 import json
 from pathlib import Path
 
-import pandas as pd
-
 from analysis.anova import mixed_anova
+from analysis.io import read_csv_text_factors
 
 HELP = "mixed, repeated-measures or between-subjects ANOVA of a long-format CSV, printed as JSON"
 
 _CORRECTIONS = {"auto": "auto", "always": True, "never": False}
-# pandas' default missing-value markers, applied to the DV column only.
-_NA_VALUES = [
-    "",
-    "#N/A",
-    "#N/A N/A",
-    "#NA",
-    "-1.#IND",
-    "-1.#QNAN",
-    "-NaN",
-    "-nan",
-    "1.#IND",
-    "1.#QNAN",
-    "<NA>",
-    "N/A",
-    "NA",
-    "NULL",
-    "NaN",
-    "None",
-    "n/a",
-    "nan",
-    "null",
-]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -94,7 +71,9 @@ def run(args: argparse.Namespace) -> int:
     if args.within is None and args.between is None:
         raise ValueError("give --within, --between or both")
     factors = [c for c in (args.within, args.between, args.subject) if c is not None]
-    data = _read_csv(args.data, keep_text=factors, dv=args.dv)
+    # Factor columns stay text (a subject id "007" is not the number 7, a level "None" is a
+    # level); the DV reads the usual missing-value markers.
+    data = read_csv_text_factors(args.data, text=[c for c in factors if c != args.dv], what="anova")
     result = mixed_anova(
         data,
         dv=args.dv,
@@ -109,23 +88,3 @@ def run(args: argparse.Namespace) -> int:
     print(json.dumps(result.as_dict(), allow_nan=False))
     return 0
 
-
-def _read_csv(path: Path, *, keep_text: list[str], dv: str) -> pd.DataFrame:
-    if not path.is_file():
-        raise OSError(f"{path}: no such file")
-    try:
-        # Factor columns stay text (a subject id "007" is not the number 7, a level "None"
-        # is a level); only the DV reads missing-value markers.
-        data = pd.read_csv(
-            path,
-            dtype={column: "string" for column in keep_text},
-            keep_default_na=False,
-            na_values={dv: _NA_VALUES},
-        )
-    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
-        raise ValueError(f"{path}: not a readable CSV ({exc})") from exc
-    for column in keep_text:
-        if column in data.columns:
-            blank = data[column].str.strip() == ""
-            data.loc[blank, column] = pd.NA  # an empty factor cell is missing, not a level
-    return data

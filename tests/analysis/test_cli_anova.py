@@ -7,6 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pingouin
 import pytest
@@ -113,3 +114,23 @@ def test_missing_cell_policy(tmp_path):
 def test_missing_file():
     done = _run("/nonexistent/data.csv", "--dv", "a", "--within", "b", "--between", "c", "--subject", "d")
     assert done.returncode == 2 and "no such file" in done.stderr
+
+
+def test_factor_levels_that_look_missing_or_numeric_stay_levels(tmp_path):
+    """A level "None", subject ids "007" and "7" are text; "NA" in the DV is a missing cell."""
+    rows, noise = [], iter(np.random.default_rng(4).normal(size=18))
+    for i, subject in enumerate(["007", "7", "s3", "s4", "s5", "s6"]):
+        group = "None" if i % 2 == 0 else "NA"
+        for level, shift in (("a", 0.0), ("b", 1.0), ("c", 2.5)):
+            rows.append(
+                {"subject": subject, "group": group, "time": level, "y": i * 0.3 + shift + next(noise)}
+            )
+    frame = pd.DataFrame(rows).astype({"y": object})
+    frame.loc[(frame["subject"] == "s6") & (frame["time"] == "b"), "y"] = "NA"
+    path = tmp_path / "levels.csv"
+    frame.to_csv(path, index=False)
+    done = _run(path, "--dv", "y", "--within", "time", "--between", "group", "--subject", "subject")
+    assert done.returncode == 0, done.stderr
+    out = json.loads(done.stdout)
+    assert out["n"]["per_group"] == {"NA": 2, "None": 3}  # s6 dropped listwise, 007 and 7 kept apart
+    assert out["dropped"][0]["subject"] == "s6"
