@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from analysis.spreadsheet import safe_row
 from studies.codes import verify_code
 from studies.models import Participant, Study
-from studies.services.participants import participant_gold_failures, participant_too_fast
+from studies.services.participants import participant_gold_failures, participant_too_fast, with_answer_counts
 
 __all__ = ["MTurkVerdict", "mturk_row_verdict", "mturk_verify_results", "read_csv_rows", "gold_review"]
 
@@ -101,7 +101,10 @@ def mturk_verify_results(*, study: Study, csv_text: str) -> tuple[str, list[MTur
         raise ValueError(f"The CSV lacks the column(s) {', '.join(missing)}.")
     code_column = next((c for c in CODE_COLUMNS if c in fields), None)
     workers = {r.get("WorkerId", "").strip() for r in rows}
-    participants = {p.worker_id: p for p in Participant.objects.filter(study=study, worker_id__in=workers)}
+    participants = {
+        p.worker_id: p
+        for p in with_answer_counts(Participant.objects.filter(study=study, worker_id__in=workers))
+    }
     out = io.StringIO()
     out_fields = [f for f in fields if f not in ("Approve", "Reject")] + ["Approve", "Reject"]
     writer = csv.DictWriter(out, fieldnames=out_fields, extrasaction="ignore")

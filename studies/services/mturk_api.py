@@ -34,7 +34,7 @@ from django.utils import timezone
 from studies.models import BonusPayment, Clip, Participant, PlatformSubmission, Study
 from studies.services import ServiceError
 from studies.services.mturk import mturk_row_verdict  # the CSV review's rules
-from studies.services.participants import participant_gold_failures
+from studies.services.participants import participant_gold_failures, with_answer_counts
 from studies.services.studies import study_missing_clips
 
 __all__ = [
@@ -362,7 +362,10 @@ def mturk_review(*, study: Study, client: Any) -> ReviewSummary:
     except (ClientError, BotoCoreError) as exc:
         raise _fail(study, "listing the assignments", exc) from exc
     workers = {a["WorkerId"] for a in submitted}
-    participants = {p.worker_id: p for p in Participant.objects.filter(study=study, worker_id__in=workers)}
+    participants = {
+        p.worker_id: p
+        for p in with_answer_counts(Participant.objects.filter(study=study, worker_id__in=workers))
+    }
     for a in submitted:
         code = _answer_code(a.get("Answer", ""))
         p = participants.get(a["WorkerId"])

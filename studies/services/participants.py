@@ -10,7 +10,7 @@ from urllib.parse import urlsplit
 import numpy as np
 from django.conf import settings
 from django.db import IntegrityError, transaction
-from django.db.models import Count, Exists, OuterRef, Q, Subquery
+from django.db.models import Count, Exists, OuterRef, Q, QuerySet, Subquery
 from django.db.models.functions import Coalesce
 from django.utils import timezone
 
@@ -35,6 +35,7 @@ __all__ = [
     "participant_next_trial",
     "participant_completion_code",
     "participant_too_fast",
+    "with_answer_counts",
     "participant_gold_failures",
     "turk_submit_allowed",
     "participants_mark_abandoned",
@@ -343,13 +344,38 @@ def _enrol_locked(
     return participant, True
 
 
+#: Annotations of :func:`with_answer_counts`, which the two rules below read when present.
+_COUNTS = ("answers_n", "answers_fast", "gold_n", "gold_passed_n")
+
+
+def with_answer_counts(participants: QuerySet) -> QuerySet:
+    """``participants`` with their answer counts annotated, so that deciding on a batch of
+    hundreds (MTurk's results CSV, Prolific's submissions) reads them in the same one query
+    instead of two per participant."""
+    return participants.select_related("study").annotate(
+        answers_n=Count("responses"),
+        answers_fast=Count("responses", filter=Q(responses__too_fast=True)),
+        gold_n=Count("responses", filter=Q(responses__gold_passed__isnull=False)),
+        gold_passed_n=Count("responses", filter=Q(responses__gold_passed=True)),
+    )
+
+
+def _answer_counts(participant: Participant) -> dict[str, int]:
+    if all(hasattr(participant, name) for name in _COUNTS):
+        return {name: getattr(participant, name) for name in _COUNTS}
+    return Response.objects.filter(participant=participant).aggregate(
+        answers_n=Count("pk"),
+        answers_fast=Count("pk", filter=Q(too_fast=True)),
+        gold_n=Count("pk", filter=Q(gold_passed__isnull=False)),
+        gold_passed_n=Count("pk", filter=Q(gold_passed=True)),
+    )
+
+
 def participant_too_fast(participant: Participant) -> bool:
     """Whether the participant's share of too-fast answers exceeds the study's limit."""
-    counts = Response.objects.filter(participant=participant).aggregate(
-        n=Count("pk"), fast=Count("pk", filter=Q(too_fast=True))
-    )
+    counts = _answer_counts(participant)
     return participant_is_too_fast(
-        counts["fast"], counts["n"], max_share=participant.study.too_fast_max_share
+        counts["answers_fast"], counts["answers_n"], max_share=participant.study.too_fast_max_share
     )
 
 
@@ -359,10 +385,8 @@ def participant_gold_failures(participant: Participant) -> tuple[int, int]:
     Returns (failed, total) when the share passed is below the study's ``gold_min_share``,
     else (0, total): a failure is a flag for review, never an exclusion by itself.
     """
-    counts = Response.objects.filter(participant=participant, gold_passed__isnull=False).aggregate(
-        n=Count("pk"), passed=Count("pk", filter=Q(gold_passed=True))
-    )
-    total, passed = counts["n"], counts["passed"]
+    counts = _answer_counts(participant)
+    total, passed = counts["gold_n"], counts["gold_passed_n"]
     failing = total > 0 and passed / total < participant.study.gold_min_share
     return (total - passed if failing else 0), total
 

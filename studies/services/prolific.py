@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from analysis.spreadsheet import safe_row
 from studies.models import Participant, Study
 from studies.services.mturk import TOO_FAST_REJECT, TOO_FAST_REVIEW, gold_review, read_csv_rows
-from studies.services.participants import participant_gold_failures, participant_too_fast
+from studies.services.participants import participant_gold_failures, participant_too_fast, with_answer_counts
 
 __all__ = ["ProlificVerdict", "prolific_row_verdict", "prolific_verify_results", "PID_COLUMNS"]
 
@@ -64,7 +64,10 @@ def prolific_verify_results(*, study: Study, csv_text: str) -> tuple[str, list[P
     if pid_column is None:
         raise ValueError(f"The CSV lacks a participant id column ({', '.join(PID_COLUMNS[:2])}).")
     pids = {(r.get(pid_column) or "").strip() for r in rows}
-    participants = {p.prolific_pid: p for p in Participant.objects.filter(study=study, prolific_pid__in=pids)}
+    participants = {
+        p.prolific_pid: p
+        for p in with_answer_counts(Participant.objects.filter(study=study, prolific_pid__in=pids))
+    }
     out = io.StringIO()
     out_fields = [f for f in fields if f not in ("Kinopsis verdict", "Reason")] + [
         "Kinopsis verdict",

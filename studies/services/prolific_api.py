@@ -30,7 +30,7 @@ from urllib3.util.retry import Retry
 from studies.models import BonusPayment, Participant, PlatformSubmission, Study
 from studies.services import ServiceError
 from studies.services.mturk_api import study_time_estimate_s
-from studies.services.participants import participant_gold_failures
+from studies.services.participants import participant_gold_failures, with_answer_counts
 from studies.services.prolific import prolific_row_verdict  # the CSV review's rules
 from studies.services.studies import study_missing_clips
 
@@ -235,7 +235,10 @@ def prolific_review(*, study: Study, client: ProlificClient) -> ProlificReview:
         raise _fail(study, "listing the submissions", exc) from exc
     summary = ProlificReview()
     pids = {s["participant_id"] for s in subs}
-    people = {p.prolific_pid: p for p in Participant.objects.filter(study=study, prolific_pid__in=pids)}
+    people = {
+        p.prolific_pid: p
+        for p in with_answer_counts(Participant.objects.filter(study=study, prolific_pid__in=pids))
+    }
     for s in subs:
         status, p = s.get("status", ""), people.get(s["participant_id"])
         if status.upper() in ENDED:

@@ -17,8 +17,8 @@ import pytest
 from django.utils import timezone
 
 from studies.codes import completion_code, verify_code
-from studies.models import Participant, Study, Trial
-from studies.services.mturk import mturk_verify_results
+from studies.models import Participant, Response, Study, Trial
+from studies.services.mturk import TOO_FAST_REVIEW, mturk_verify_results
 
 pytestmark = pytest.mark.django_db
 
@@ -84,3 +84,20 @@ def test_a_code_does_not_cross_studies_that_share_a_secret_and_the_worker(client
     assert not verify_code(
         same_token, secret=two.code_secret, study_slug=two.slug, participant_token=p_two.token
     )
+
+
+def test_a_batch_is_decided_in_a_fixed_number_of_queries(client, make_live_study, django_assert_num_queries):
+    """A results CSV of hundreds of rows: the verdicts read the answer counts in the one query
+    that loads the participants, not two more per row (the too-fast and catch-trial rules)."""
+    study = make_live_study(target_per_group=20)
+    rows = [(f"W-{i}", f"A-{i}", complete(client, study, f"W-{i}", f"A-{i}")) for i in range(6)]
+    with django_assert_num_queries(1):
+        decided = verdicts(study, rows)
+    assert [v.approve for v in decided] == [True] * 6
+    # The annotated counts decide as the per-participant ones do: answers marked too fast
+    # put that participant (only) up for review.
+    Response.objects.filter(participant__worker_id="W-3").update(too_fast=True)
+    with django_assert_num_queries(1):
+        decided = verdicts(study, rows)
+    assert [v.review for v in decided] == [False, False, False, True, False, False]
+    assert decided[3].reason == TOO_FAST_REVIEW
