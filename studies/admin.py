@@ -415,7 +415,7 @@ class ClipAdmin(admin.ModelAdmin):
     form = ClipAdminForm
     list_display = ("name", "group", "intended_emotion", "source", "representation", "duration_s", "ready")
     list_filter = ("group__study", "source", "representation", "intended_emotion")
-    readonly_fields = ("checksum", "duration_s")
+    readonly_fields = ("checksum", "duration_s", "renditions")
 
     @admin.display(boolean=True)
     def ready(self, obj: Clip) -> bool:

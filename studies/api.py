@@ -16,7 +16,7 @@ from django.views.decorators.http import require_GET, require_POST
 
 from studies.clients import client_address, subnet_of
 from studies.links import pilot_token_ok
-from studies.media import video_sources
+from studies.media import clip_sources
 from studies.models import Participant, Study
 from studies.openapi import openapi_schema
 from studies.services import ServiceError
@@ -186,8 +186,8 @@ def trial_payload(next_trial: NextTrial) -> dict:
         "duration_s": clip.duration_s,
         "preload": [t.clip.video.url for t in next_trial.upcoming],
         # Every rendition, H.264 MP4 first (the page's <source> elements, in order).
-        "sources": video_sources(clip.video.name, clip.video.url),
-        "preload_sources": [video_sources(t.clip.video.name, t.clip.video.url) for t in next_trial.upcoming],
+        "sources": clip_sources(clip),
+        "preload_sources": [clip_sources(t.clip) for t in next_trial.upcoming],
     }
 
 

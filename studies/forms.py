@@ -127,6 +127,7 @@ class ClipAdminForm(forms.ModelForm):
     def save(self, commit: bool = True) -> Clip:
         if self._checked is not None:
             self.instance.checksum = self._checked.sha256
+            self.instance.renditions = []  # an upload is its one file: no MP4 beside it
             # The duration is the file's (the field may be read-only in the admin).
             self.instance.duration_s = round(self._checked.info.duration_s, 3)
         return super().save(commit=commit)
@@ -180,6 +181,7 @@ class ClipQuickAddForm(forms.ModelForm):
         clip.representation = Clip.Representation.VIDEO
         if self._checked is not None:
             clip.checksum = self._checked.sha256
+            clip.renditions = []
             clip.duration_s = round(self._checked.info.duration_s, 3)
             if self._checked.poster is not None:
                 clip.poster = self._checked.poster

@@ -10,7 +10,11 @@ views that check a model permission (:func:`private_file_response`).
 Browsers seek in a <video> (and Safari refuses to play at all) unless the server answers
 ``Range: bytes=a-b`` with 206 Partial Content. Django's static ``serve`` view does not, and
 WhiteNoise serves only collected static files, so this small view does it; behind nginx the
-web server can take over ``/media/clips/`` and ``/media/posters/`` (never all of ``/media/``).
+web server can take over ``/media/clips/`` and ``/media/posters/`` (never all of ``/media/``),
+or, with ``KINOPSIS_MEDIA_ACCEL_REDIRECT``, send every file this view has checked (X-Accel-Redirect
+to an internal location; ``KINOPSIS_MEDIA_X_SENDFILE`` for X-Sendfile), so no app worker is held
+for a transfer. With media in S3 (``studies.media_store``), clips and posters are presigned
+bucket (or CDN) URLs the browser fetches itself, ranges included; this route only redirects.
 """
 
 from __future__ import annotations
@@ -23,10 +27,18 @@ import secrets
 from pathlib import Path
 
 from django.conf import settings
-from django.http import FileResponse, Http404, HttpRequest, HttpResponse, StreamingHttpResponse
+from django.http import (
+    FileResponse,
+    Http404,
+    HttpRequest,
+    HttpResponse,
+    HttpResponseRedirect,
+    StreamingHttpResponse,
+)
 from django.utils._os import safe_join
 from django.views.decorators.http import require_safe
 
+from studies import media_store
 from synthesis.codecs import CODECS  # settings only (numpy): no encoder is loaded
 
 __all__ = [
@@ -36,6 +48,8 @@ __all__ = [
     "keyed_public_name",
     "clip_upload_to",
     "video_sources",
+    "clip_sources",
+    "content_type",
     "poster_upload_to",
     "private_file_response",
     "REPORT_CSP",
@@ -89,19 +103,42 @@ def _public_name(kind: str, stem: str, suffix: str) -> str:
     return name
 
 
-def video_sources(name: str, url: str) -> list[dict[str, str]]:
+def content_type(name: str) -> str:
+    """The Content-Type a media file of this name is served with."""
+    return _CONTENT_TYPES.get(Path(name).suffix.lower(), "application/octet-stream")
+
+
+def video_sources(name: str, url: str, *, renditions: list[str] | None = None) -> list[dict[str, str]]:
     """The renditions of a clip's video as ``<source>`` entries, H.264 MP4 first.
 
     A generated clip's WebM has its MP4 beside it under the same name (``synthesis.stimulus``
     writes both); an uploaded clip has its one file. Types name the codec where it is known
-    (the pipeline's H.264 is Main@3.1), so a browser skips what it cannot play.
+    (the pipeline's H.264 is Main@3.1), so a browser skips what it cannot play. ``renditions``
+    (``Clip.renditions``, recorded by the render) says whether the MP4 exists; unknown (None),
+    the disk is looked at on the filesystem, and on S3 only the video itself is offered (a HEAD
+    per request would cost more than the MP4 saves).
     """
     path = Path(name)
-    mp4 = Path(settings.MEDIA_ROOT) / path.with_suffix(".mp4")
-    if path.suffix == ".webm" and is_public_name(name) and mp4.is_file():
-        mp4_url = url[: -len(".webm")] + ".mp4"
-        return [{"url": mp4_url, "type": CODECS["h264"].mime_type}, {"url": url, "type": "video/webm"}]
+    if path.suffix == ".webm" and is_public_name(name):
+        mp4_name = path.with_suffix(".mp4").as_posix()
+        if renditions is not None:
+            has_mp4 = "mp4" in renditions
+        else:
+            has_mp4 = not media_store.s3_enabled() and media_store.exists(mp4_name)
+        if has_mp4:
+            if media_store.s3_enabled():  # each object's URL is signed for its own name
+                mp4_url = media_store.public_url(mp4_name)
+            else:
+                mp4_url = url[: -len(".webm")] + ".mp4"
+            return [{"url": mp4_url, "type": CODECS["h264"].mime_type}, {"url": url, "type": "video/webm"}]
     return [{"url": url, "type": _CONTENT_TYPES.get(path.suffix, "video/webm")}]
+
+
+def clip_sources(clip) -> list[dict[str, str]]:
+    """:func:`video_sources` of a ``Clip`` (none for a clip without a video)."""
+    if not clip.video:
+        return []
+    return video_sources(clip.video.name, clip.video.url, renditions=clip.renditions)
 
 
 def clip_upload_to(instance, filename: str) -> str:
@@ -162,7 +199,25 @@ def _media_file(name: str) -> Path:
     return full
 
 
-def _file_response(request: HttpRequest, full: Path, content_type: str) -> HttpResponse:
+def _offloaded(full: Path, name: str, content_type: str) -> HttpResponse | None:
+    """The web server sends the file (X-Accel-Redirect or X-Sendfile), if a setting says so."""
+    prefix = settings.KINOPSIS_MEDIA_ACCEL_REDIRECT
+    if prefix:
+        response = HttpResponse(content_type=content_type)
+        # nginx un-escapes the URI of an internal redirect; the names are plain ASCII.
+        response["X-Accel-Redirect"] = prefix.rstrip("/") + "/" + Path(name).as_posix()
+    elif settings.KINOPSIS_MEDIA_X_SENDFILE:
+        response = HttpResponse(content_type=content_type)
+        response["X-Sendfile"] = str(full)
+    else:
+        return None
+    response["X-Content-Type-Options"] = "nosniff"
+    return response
+
+
+def _file_response(request: HttpRequest, full: Path, content_type: str, name: str = "") -> HttpResponse:
+    if name and (offloaded := _offloaded(full, name, content_type)) is not None:
+        return offloaded
     size = full.stat().st_size
     match = _RANGE.match(request.headers.get("Range", "").strip())
     if match and (match.group(1) or match.group(2)):
@@ -194,8 +249,10 @@ def serve_media(request: HttpRequest, path: str) -> HttpResponse:
     """The public media route: clips and posters only, everything else 404."""
     if not is_public_name(path):
         raise Http404("not found")
+    if media_store.s3_enabled():  # the browser gets it from the bucket (or CDN), ranges and all
+        return HttpResponseRedirect(media_store.public_url(path))
     full = _media_file(path)
-    response = _file_response(request, full, _CONTENT_TYPES[full.suffix])
+    response = _file_response(request, full, _CONTENT_TYPES[full.suffix], path)
     # The names are unguessable, not secret: participants' browsers and caches may keep them.
     response["Cache-Control"] = "public, max-age=86400"
     return response
@@ -209,15 +266,36 @@ def private_file_response(
     Everything is an attachment, except ``inline=True`` for an HTML report (shown under
     :data:`REPORT_CSP`) or a video (a candidate preview). Never cached by shared caches.
     """
-    full = _media_file(name)
-    suffix = full.suffix.lower()
-    content_type = _CONTENT_TYPES.get(suffix, "application/octet-stream")
-    response = _file_response(request, full, content_type)
+    suffix = Path(name).suffix.lower()
     shown_inline = inline and (suffix == ".html" or suffix in _VIDEO_SUFFIXES)
-    filename = (download_name or full.name).replace('"', "")
+    filename = (download_name or Path(name).name).replace('"', "")
+    if media_store.s3_enabled():
+        response = _private_s3_response(request, name, filename=filename, inline=shown_inline)
+    else:
+        full = _media_file(name)
+        # A report's HTML or SVG leaves with its sandboxing CSP from here, never offloaded.
+        offload = "" if suffix in (".html", ".svg") else name
+        response = _file_response(request, full, content_type(name), offload)
     response["Content-Disposition"] = f'{"inline" if shown_inline else "attachment"}; filename="{filename}"'
     if suffix in (".html", ".svg"):
         response["Content-Security-Policy"] = REPORT_CSP
 
     response["Cache-Control"] = "private, no-store"
     return response
+
+
+def _private_s3_response(request: HttpRequest, name: str, *, filename: str, inline: bool) -> HttpResponse:
+    """A private file in S3: a short-lived presigned URL, or the file itself for HTML and SVG.
+
+    A report (HTML, SVG) is streamed from here so that it leaves under :data:`REPORT_CSP`,
+    which a bucket cannot add; anything else (videos, archives, CSV) is a redirect to a URL
+    signed for this one request's disposition, valid ``KINOPSIS_MEDIA_PRIVATE_URL_EXPIRY_S``.
+    """
+    if any(part.startswith(".") or part == ".." for part in Path(name).parts) or not media_store.exists(name):
+        raise Http404("not found")
+    if Path(name).suffix.lower() in (".html", ".svg"):
+        fh = media_store.open_file(name)
+        response = _streamed(request, fh, status=200, content_type=content_type(name))
+        response["X-Content-Type-Options"] = "nosniff"
+        return response
+    return HttpResponseRedirect(media_store.private_url(name, download_name=filename, inline=inline))

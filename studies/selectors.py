@@ -13,7 +13,7 @@ from django.urls import reverse
 from analysis.codebook import export_datapackage
 from analysis.io import REQUIRED_COLUMNS
 from analysis.spreadsheet import safe_row
-from studies.media import video_sources
+from studies.media import clip_sources
 from studies.models import Group, Participant, Response, Study
 from studies.schedule import trial_plan
 from studies.viewing import VIEWING_FIELDS
@@ -198,7 +198,7 @@ def study_preview_context(*, study: Study, group: Group, seed: int | None = None
                 "repetition": t.repetition,
                 "duration_s": clip.duration_s,
                 "preload": [],
-                "sources": video_sources(clip.video.name, clip.video.url) if clip.video else [],
+                "sources": clip_sources(clip),
             }
         )
     ranges = {

@@ -290,6 +290,14 @@ class Clip(models.Model):
     )
     duration_s = models.FloatField(default=0.0)
     checksum = models.CharField(max_length=64, blank=True, help_text="SHA-256 of the video file.")
+    # Recorded by the render, so serving a clip never asks the storage (a HEAD on S3) for its MP4.
+    renditions = models.JSONField(
+        null=True,
+        blank=True,
+        default=None,
+        help_text="Other renditions stored beside the video under its name (e.g. ['mp4']); "
+        "unset when unknown (rendered before it was recorded).",
+    )
     is_gold = models.BooleanField(
         default=False,
         help_text="A catch trial of known answer (e.g. an instruction shown in the clip); "

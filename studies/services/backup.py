@@ -6,8 +6,9 @@ A backup is a folder:
   database engine Django supports: PostgreSQL to SQLite and back). XML, not JSON, because
   Django's JSON encoder cuts timestamps to milliseconds and a backup must give back every
   microsecond the database held;
-- ``media/``: a copy of every file under ``MEDIA_ROOT`` (clips, posters, reports, motion
-  databases), under the same relative paths;
+- ``media/``: a copy of every stored media file (clips, posters, reports, motion databases),
+  under the same relative paths, listed and copied through the storage API
+  (``studies.media_store``): from ``MEDIA_ROOT`` or from the S3 bucket alike;
 - ``manifest.json``: the format version, when and from which engine it was made, the
   migrations the database had, and each media file's size and SHA-256.
 
@@ -27,11 +28,12 @@ from pathlib import Path
 from xml.etree import ElementTree
 
 from django.apps import apps
-from django.conf import settings
 from django.core.management import call_command
 from django.db import connection, transaction
 from django.db.migrations.recorder import MigrationRecorder
 from django.utils import timezone
+
+from studies import media_store
 
 FORMAT = "kinopsis-backup/1"
 DATABASE_FILE = "database.xml"
@@ -76,14 +78,8 @@ def _applied_migrations() -> dict[str, list[str]]:
     return applied
 
 
-def _media_files(root: Path) -> list[Path]:
-    if not root.exists():
-        return []
-    return sorted(p for p in root.rglob("*") if p.is_file() and not p.is_symlink())
-
-
 def backup_write(*, directory: Path) -> BackupSummary:
-    """Write a backup of the database and of ``MEDIA_ROOT`` into ``directory`` (new or empty).
+    """Write a backup of the database and of the media storage into ``directory`` (new or empty).
 
     Raises BackupError when ``directory`` exists and is not empty.
     """
@@ -103,13 +99,15 @@ def backup_write(*, directory: Path) -> BackupSummary:
     )
     rows = _count_rows(database)
 
-    root = Path(settings.MEDIA_ROOT)
     files = []
-    for source in _media_files(root):
-        relative = source.relative_to(root).as_posix()
+    for relative in media_store.names():
         target = directory / MEDIA_DIR / relative
         target.parent.mkdir(parents=True, exist_ok=True)
-        shutil.copy2(source, target)
+        if media_store.s3_enabled():
+            with media_store.open_file(relative) as source, target.open("wb") as out:
+                shutil.copyfileobj(source, out, 1 << 20)
+        else:
+            shutil.copy2(media_store.local_path(relative), target)  # keeps the times, as before
         files.append({"path": relative, "size": target.stat().st_size, "sha256": _sha256(target)})
     manifest = {
         "format": FORMAT,
@@ -169,7 +167,7 @@ def _check_database(manifest: dict) -> None:
 
 
 def backup_restore(*, directory: Path) -> BackupSummary:
-    """Restore the backup in ``directory`` into this (empty, migrated) database and media folder.
+    """Restore the backup in ``directory`` into this (empty, migrated) database and media storage.
 
     Everything is checked first (manifest, every media checksum, an empty database at the same
     migrations, no media file that would be overwritten with other content); then the rows load
@@ -179,19 +177,25 @@ def backup_restore(*, directory: Path) -> BackupSummary:
     manifest = _read_manifest(directory)
     _check_media(directory, manifest)
     _check_database(manifest)
-    root = Path(settings.MEDIA_ROOT)
+    stored = set(media_store.names())
     for entry in manifest["files"]:
-        existing = root / entry["path"]
-        if existing.exists() and _sha256(existing) != entry["sha256"]:
-            raise BackupError(f"{existing} exists with other content: restore into an empty media folder")
+        if entry["path"] in stored and media_store.checksum(entry["path"]) != entry["sha256"]:
+            raise BackupError(
+                f"{entry['path']} exists with other content: restore into an empty media folder or bucket"
+            )
 
     with transaction.atomic():
         call_command("loaddata", str(directory / DATABASE_FILE), verbosity=0)
     copied = 0
     for entry in manifest["files"]:
-        target = root / entry["path"]
-        if not target.exists():
-            target.parent.mkdir(parents=True, exist_ok=True)
-            shutil.copy2(directory / MEDIA_DIR / entry["path"], target)
+        if entry["path"] not in stored:
+            source = directory / MEDIA_DIR / entry["path"]
+            if media_store.s3_enabled():
+                media_store.save_file(entry["path"], source)
+                media_store.verify(entry["path"], entry["sha256"])
+            else:
+                target = media_store.local_path(entry["path"])
+                target.parent.mkdir(parents=True, exist_ok=True)
+                shutil.copy2(source, target)
             copied += 1
     return BackupSummary(directory, manifest["rows"], copied, sum(f["size"] for f in manifest["files"]))

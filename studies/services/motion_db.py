@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import csv
 import io
-import os
 import secrets
 import shutil
 import tempfile
@@ -30,6 +29,7 @@ from django.conf import settings
 from django.db import transaction
 from django.utils.text import slugify
 
+from studies import media_store
 from studies.models import MotionDatabase, MotionRecord
 from studies.services.stimuli import file_sha256, media_path
 from synthesis.bvh import BVHError, read_bvh
@@ -79,6 +79,8 @@ def _new_folder_rel(name: str) -> Path:
 
 
 def _staging_dir() -> Path:
+    if media_store.s3_enabled():  # uploaded file by file from a local folder
+        return Path(tempfile.mkdtemp(prefix="kinopsis-import-"))
     parent = media_path("mocap")
     parent.mkdir(parents=True, exist_ok=True)
     # On the same file system as the final folder, so moving it into place is one rename.
@@ -138,12 +140,14 @@ def _finish(name: str, staging: Path, label_text: str, *, source: str) -> Motion
     """Validate the staged files against the labels, move them into place and register them."""
     parsed = _parse_all(staging, _labels(label_text, source=source), source=source)
     folder_rel = _new_folder_rel(name)
-    target = media_path(folder_rel)
-    os.rename(staging, target)
+    stored = []
     try:
+        stored = media_store.store_tree(folder_rel, staging)
         return _store(name, folder_rel, parsed)
     except BaseException:
-        shutil.rmtree(target, ignore_errors=True)
+        for stored_name in stored:
+            media_store.delete(stored_name)
+        shutil.rmtree(media_store.scratch_path(folder_rel), ignore_errors=True)
         raise
 
 

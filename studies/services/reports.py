@@ -5,9 +5,9 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 
-from django.conf import settings
 from django.utils import timezone
 
+from studies import media_store
 from studies.dispatch import BUILD_REPORT, enqueue_on_commit
 from studies.models import Clip, Report, Study
 from studies.selectors import responses_frame
@@ -68,8 +68,10 @@ def report_build(*, report: Report) -> Report:
             catch_min_share=study.gold_min_share,
         )
         rel = Path("reports") / study.slug / f"report-{report.pk}"
-        outdir = Path(settings.MEDIA_ROOT) / rel
-        write_report(result, outdir, title=study.name, stimuli=stimuli_sentences(study=study))
+        # Written locally, then stored (moved into MEDIA_ROOT, or uploaded to the bucket).
+        with media_store.staging_dir(rel.parent) as outdir:
+            write_report(result, outdir, title=study.name, stimuli=stimuli_sentences(study=study))
+            media_store.store_tree(rel, outdir, replace=True)
     except Exception as exc:  # the experimenter sees the reason in the admin
         report.status = Report.Status.FAILED
         report.error = f"{type(exc).__name__}: {exc}"

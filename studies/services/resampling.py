@@ -12,8 +12,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
-import shutil
 import tempfile
 from pathlib import Path
 
@@ -22,6 +20,7 @@ from django.contrib.auth.models import User
 from django.db import transaction
 from django.utils import timezone
 
+from studies import media_store
 from studies.dispatch import RESAMPLE, enqueue_on_commit
 from studies.models import Candidate, Clip, MotionRecord, ResampleRun
 from studies.services import ServiceError
@@ -87,14 +86,12 @@ def run_execute(*, run: ResampleRun) -> ResampleRun:
         raise ServiceError(f"no records of {run.actor} {run.emotion}")
     key = _run_key(run, records)
     rel = Path("resampled") / key
-    out = media_path(rel)
     ResampleRun.objects.filter(pk=run.pk).update(
         status=ResampleRun.Status.RUNNING, error="", updated_at=timezone.now()
     )
-    if not (out / "manifest.json").exists():
-        out.parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{key[:12]}-", dir=out.parent))
-        try:
+    # The manifest is stored last (S3) or with the folder in one rename (disk): it marks the end.
+    if not media_store.exists(rel / "manifest.json"):
+        with media_store.staging_dir(rel.parent) as tmp:
             manifest = stimulus.resample_candidates(
                 [media_path(r.file) for r in records],
                 tmp,
@@ -104,14 +101,8 @@ def run_execute(*, run: ResampleRun) -> ResampleRun:
                 seconds=SEGMENT_SECONDS,
             )
             (tmp / "manifest.json").write_text(json.dumps(manifest))
-            try:
-                os.replace(tmp, out)
-            except OSError:  # another attempt finished first: keep its output
-                if not (out / "manifest.json").exists():
-                    raise
-        finally:
-            shutil.rmtree(tmp, ignore_errors=True)
-    manifest = json.loads((out / "manifest.json").read_text())
+            _store_output(rel, tmp)
+    manifest = json.loads(media_path(rel / "manifest.json").read_text())
     captured = list(MotionRecord.objects.filter(database=run.database, actor=run.actor))
     observed = stimulus.observed_features([(r.emotion, media_path(r.file)) for r in captured])
     durations: dict[str, list[float]] = {}
@@ -144,6 +135,23 @@ def run_execute(*, run: ResampleRun) -> ResampleRun:
     return run
 
 
+def _store_output(rel: Path, tmp: Path) -> None:
+    """Store the finished folder ``tmp`` as ``rel``, its manifest after every candidate."""
+    manifest = tmp / "manifest.json"
+    if media_store.s3_enabled():
+        hold = tmp.parent / f"{tmp.name}-manifest.json"
+        manifest.rename(hold)
+        media_store.store_tree(rel, tmp)
+        media_store.save_file(rel / "manifest.json", hold)
+        hold.unlink()
+        return
+    try:
+        media_store.store_tree(rel, tmp)
+    except OSError:  # another attempt finished first: keep its output
+        if not media_store.exists(rel / "manifest.json"):
+            raise
+
+
 def run_fail(*, run_id: int, error: str) -> None:
     """Mark the run failed with the reason (the experimenter sees it and can retry)."""
     ResampleRun.objects.filter(pk=run_id).update(
@@ -165,11 +173,11 @@ def _render_previews(run: ResampleRun) -> None:
 
     for cand in run.candidates.all():
         rel = Path("candidates") / f"{file_sha256(media_path(cand.file))}.webm"
-        if not media_path(rel).exists():
-            media_path(rel).parent.mkdir(parents=True, exist_ok=True)
-            stimulus.render(
-                stimulus.load(media_path(cand.file)), media_path(rel), style="stick", size=PREVIEW_SIZE
-            )
+        if not media_store.exists(rel):
+            with tempfile.TemporaryDirectory(prefix="kinopsis-preview-") as tmp:
+                out = Path(tmp) / "preview.webm"
+                stimulus.render(stimulus.load(media_path(cand.file)), out, style="stick", size=PREVIEW_SIZE)
+                media_store.save_file(rel, out)
         Candidate.objects.filter(pk=cand.pk).update(preview=str(rel))
 
 

@@ -1,8 +1,9 @@
 """Generating the clips of a study from motion capture (run by Celery tasks).
 
 Every output is keyed by a hash of its inputs (file checksums) and parameters, so a re-run
-finds the finished file; files are written under a temporary name and renamed (done by
-``synthesis.encode``), so a killed worker never leaves a half video under the final name.
+finds the finished file. A worker renders into a local temporary folder and stores the files
+through ``studies.media_store`` (a rename into ``MEDIA_ROOT``, or an upload to S3), the WebM
+last; a clip is ready only once its video is stored with the checksum recorded for it.
 """
 
 from __future__ import annotations
@@ -10,12 +11,13 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
+import tempfile
 from pathlib import Path
 
-from django.conf import settings
 from django.db import transaction
 from django.utils import timezone
 
+from studies import media_store
 from studies.dispatch import RENDER_CLIP, enqueue_on_commit
 from studies.media import keyed_public_name
 from studies.models import Clip, StimulusJob, Study
@@ -37,15 +39,12 @@ PIPELINE_VERSION = "3"  # bump when rendering changes, so keyed outputs are rege
 
 
 def media_path(rel: str | Path) -> Path:
-    return Path(settings.MEDIA_ROOT) / rel
+    """The stored file ``rel`` as a local path to read (see ``media_store.local_path``)."""
+    return media_store.local_path(rel)
 
 
 def file_sha256(path: Path) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            digest.update(chunk)
-    return digest.hexdigest()
+    return media_store.sha256_file(path)
 
 
 def job_key(job: StimulusJob) -> str:
@@ -75,8 +74,8 @@ def job_run(*, job: StimulusJob) -> StimulusJob:
     # Public names keyed under the server's secret: the same inputs find the finished file,
     # but nobody can compute a clip's URL (and so its emotion) from the public BVH.
     rel = keyed_public_name("clips", key, ".webm")
+    mp4_rel = str(Path(rel).with_suffix(".mp4"))
     poster_rel = keyed_public_name("posters", key, ".png")
-    out, poster = media_path(rel), media_path(poster_rel)
     StimulusJob.objects.filter(pk=job.pk).update(
         status=StimulusJob.Status.RUNNING,
         key=key,
@@ -85,27 +84,40 @@ def job_run(*, job: StimulusJob) -> StimulusJob:
         updated_at=timezone.now(),
     )
     # The WebM (the clip's file), its H.264 MP4 beside it (offered first to browsers) and the poster.
-    if not (out.exists() and out.with_suffix(".mp4").exists() and poster.exists()):
-        out.parent.mkdir(parents=True, exist_ok=True)
-        poster.parent.mkdir(parents=True, exist_ok=True)
-        motion = _motion_for(job)
-        stimulus.render(
-            motion,
-            out,
-            style=job.params.get("style", "stick"),
-            framing=job.params.get("framing"),
-            size=tuple(job.params.get("size", (640, 480))),
-            poster=poster,
-            mp4=True,
-        )
-    info = stimulus.probe(out)
+    if all(media_store.exists(n) for n in (rel, mp4_rel, poster_rel)):
+        local = media_store.local_path(rel)
+        info, checksum = stimulus.probe(local), file_sha256(local)
+    else:
+        with tempfile.TemporaryDirectory(prefix="kinopsis-render-") as tmp:
+            out, poster = Path(tmp) / "clip.webm", Path(tmp) / "poster.png"
+            renditions = stimulus.render(
+                _motion_for(job),
+                out,
+                style=job.params.get("style", "stick"),
+                framing=job.params.get("framing"),
+                size=tuple(job.params.get("size", (640, 480))),
+                poster=poster,
+                mp4=True,
+            )
+            info, checksum = stimulus.probe(out), file_sha256(out)
+            media_store.save_file(mp4_rel, renditions["mp4"])
+            media_store.save_file(poster_rel, poster)
+            media_store.save_file(rel, out)  # last: its presence says the set is complete
+    try:
+        media_store.verify(rel, checksum)
+    except media_store.MediaIntegrityError as exc:
+        media_store.delete(rel)  # so that a retry renders again instead of finding it "finished"
+        job_fail(job_id=job.pk, error=f"MediaIntegrityError: {exc}")
+        job.refresh_from_db()
+        return job
     with transaction.atomic():
         clip = Clip.objects.select_for_update().get(pk=job.clip_id)
         clip.video.name = rel
         clip.poster.name = poster_rel
         clip.duration_s = info["duration_s"]
-        clip.checksum = file_sha256(out)
-        clip.save(update_fields=["video", "poster", "duration_s", "checksum"])
+        clip.checksum = checksum
+        clip.renditions = ["mp4"]
+        clip.save(update_fields=["video", "poster", "duration_s", "checksum", "renditions"])
         StimulusJob.objects.filter(pk=job.pk).update(
             status=StimulusJob.Status.DONE, error="", updated_at=timezone.now()
         )

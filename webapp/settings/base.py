@@ -133,10 +133,77 @@ STATIC_URL = "/static/"
 STATIC_ROOT = Path(os.environ.get("KINOPSIS_STATIC_ROOT", VAR_DIR / "static"))
 MEDIA_URL = "/media/"
 MEDIA_ROOT = Path(os.environ.get("KINOPSIS_MEDIA_ROOT", VAR_DIR / "media"))
+
+# Media in an S3-compatible bucket when KINOPSIS_MEDIA_BUCKET names one (a contract), reached
+# with boto3's own configuration (AWS_ENDPOINT_URL_S3, AWS_ACCESS_KEY_ID, AWS_SECRET_ACCESS_KEY,
+# AWS_DEFAULT_REGION, ...); unset, the local folder MEDIA_ROOT (the embedded default).
+KINOPSIS_MEDIA_BUCKET = os.environ.get("KINOPSIS_MEDIA_BUCKET", "")
+# Participants' clips and posters from this base URL (a CDN in front of the bucket) instead of
+# presigned bucket URLs; private files never go through it.
+KINOPSIS_MEDIA_CDN_URL = os.environ.get("KINOPSIS_MEDIA_CDN_URL", "").rstrip("/")
+# How long a presigned clip URL stays valid: longer than a participant's session.
+KINOPSIS_MEDIA_URL_EXPIRY_S = int(os.environ.get("KINOPSIS_MEDIA_URL_EXPIRY_S", str(6 * 3600)))
+# How long the presigned URL of a private file (report, export, motion database) an admin
+# view hands to a permitted staff member stays valid.
+KINOPSIS_MEDIA_PRIVATE_URL_EXPIRY_S = int(os.environ.get("KINOPSIS_MEDIA_PRIVATE_URL_EXPIRY_S", "300"))
+# Where a worker keeps its local copies of stored files it reads by path (S3 only).
+KINOPSIS_MEDIA_CACHE_DIR = Path(os.environ.get("KINOPSIS_MEDIA_CACHE_DIR", VAR_DIR / "media-cache"))
+# On the filesystem, let the web server send media files: nginx's X-Accel-Redirect to this
+# internal location (e.g. /protected-media/, see deploy/nginx.conf), or X-Sendfile (Apache,
+# lighttpd) with KINOPSIS_MEDIA_X_SENDFILE=1. Unset, the app's own range-request view serves.
+KINOPSIS_MEDIA_ACCEL_REDIRECT = os.environ.get("KINOPSIS_MEDIA_ACCEL_REDIRECT", "")
+KINOPSIS_MEDIA_X_SENDFILE = os.environ.get("KINOPSIS_MEDIA_X_SENDFILE", "0") == "1"
+
+
+def media_storage(bucket: str) -> dict:
+    """``STORAGES["default"]``: the bucket ``bucket`` if given, else the folder ``MEDIA_ROOT``."""
+    if not bucket:
+        return {"BACKEND": "django.core.files.storage.FileSystemStorage"}
+    return {
+        "BACKEND": "studies.media_store.MediaS3Storage",
+        "OPTIONS": {
+            "bucket_name": bucket,
+            "default_acl": None,  # the bucket's own (private) policy
+            "querystring_auth": True,
+            "querystring_expire": KINOPSIS_MEDIA_URL_EXPIRY_S,
+            "signature_version": "s3v4",
+            "file_overwrite": False,  # an upload under a taken name gets a new one, as on disk
+            "addressing_style": os.environ.get("KINOPSIS_MEDIA_ADDRESSING_STYLE") or None,
+        },
+    }
+
+
+def media_origins(bucket: str, *, cdn_url: str = "", environ=os.environ) -> list[str]:
+    """The origins participants' browsers load media from in S3 mode (for the CSP), else none.
+
+    The CDN's if set, and the bucket's: the S3 endpoint's (``AWS_ENDPOINT_URL_S3`` or
+    ``AWS_ENDPOINT_URL``) in path and virtual-host style, or AWS's own hosts for the bucket.
+    """
+    from urllib.parse import urlsplit
+
+    if not bucket:
+        return []
+    origins = []
+    if cdn_url:
+        parts = urlsplit(cdn_url)
+        origins.append(f"{parts.scheme}://{parts.netloc}")
+    endpoint = environ.get("AWS_ENDPOINT_URL_S3") or environ.get("AWS_ENDPOINT_URL")
+    if endpoint:
+        parts = urlsplit(endpoint)
+        origins.append(f"{parts.scheme}://{parts.netloc}")
+        if environ.get("KINOPSIS_MEDIA_ADDRESSING_STYLE") != "path":
+            origins.append(f"{parts.scheme}://{bucket}.{parts.netloc}")
+    else:
+        region = environ.get("AWS_DEFAULT_REGION") or environ.get("AWS_REGION") or "us-east-1"
+        origins += [f"https://{bucket}.s3.amazonaws.com", f"https://{bucket}.s3.{region}.amazonaws.com"]
+    return list(dict.fromkeys(origins))
+
+
 STORAGES = {
-    "default": {"BACKEND": "django.core.files.storage.FileSystemStorage"},
+    "default": media_storage(KINOPSIS_MEDIA_BUCKET),
     "staticfiles": {"BACKEND": "whitenoise.storage.CompressedStaticFilesStorage"},
 }
+MEDIA_ORIGINS = media_origins(KINOPSIS_MEDIA_BUCKET, cdn_url=KINOPSIS_MEDIA_CDN_URL)
 FILE_UPLOAD_MAX_MEMORY_SIZE = 5 * 1024 * 1024
 DATA_UPLOAD_MAX_MEMORY_SIZE = 5 * 1024 * 1024
 KINOPSIS_MAX_VIDEO_UPLOAD = 200 * 1024 * 1024
@@ -177,8 +244,8 @@ CONTENT_SECURITY_POLICY = {
         "default-src": [SELF],
         "script-src": [SELF],
         "style-src": [SELF, "'unsafe-inline'"],
-        "img-src": [SELF, "data:"],
-        "media-src": [SELF],
+        "img-src": [SELF, "data:", *MEDIA_ORIGINS],
+        "media-src": [SELF, *MEDIA_ORIGINS],
         "connect-src": [SELF],
         "font-src": [SELF],
         "object-src": [NONE],

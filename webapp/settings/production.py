@@ -29,7 +29,7 @@ SECURE_CONTENT_TYPE_NOSNIFF = True
 SECURE_REFERRER_POLICY = "same-origin"
 X_FRAME_OPTIONS = "DENY"
 STORAGES = {
-    "default": {"BACKEND": "django.core.files.storage.FileSystemStorage"},
+    "default": STORAGES["default"],  # noqa: F405  (the folder, or the bucket: see base.py)
     # Hashed names from the manifest written by collectstatic (at image build time); a file
     # missing from it falls back to its plain name instead of failing every page with a 500.
     "staticfiles": {"BACKEND": "studies.staticfiles.ForgivingManifestStaticFilesStorage"},

@@ -9,7 +9,7 @@ PASSWORD_HASHERS = ["django.contrib.auth.hashers.MD5PasswordHasher"]
 # A Celery worker started by a test gets the same folder through the environment.
 MEDIA_ROOT = Path(os.environ.get("KINOPSIS_TEST_MEDIA_ROOT") or tempfile.mkdtemp(prefix="kinopsis-media-"))  # noqa: F405
 STORAGES = {  # no manifest needed in tests
-    "default": {"BACKEND": "django.core.files.storage.FileSystemStorage"},
+    "default": STORAGES["default"],  # noqa: F405  (the folder, or the bucket: see base.py)
     "staticfiles": {"BACKEND": "django.contrib.staticfiles.storage.StaticFilesStorage"},
 }
 

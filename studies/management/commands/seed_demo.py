@@ -16,11 +16,11 @@ from django.conf import settings
 from django.contrib.auth.models import User
 from django.core.management.base import BaseCommand
 
+from studies import media_store
 from studies.links import platform_link
 from studies.models import MotionDatabase, Study
 from studies.services.motion_db import motion_database_import_folder
 from studies.services.paper_studies import demo_study_build, study1_build, study2_build
-from studies.services.stimuli import media_path
 from studies.services.studies import study_launch, study_missing_clips
 from studies.services.work import resume_generation
 
@@ -115,7 +115,8 @@ class Command(BaseCommand):
         existing = MotionDatabase.objects.filter(name=name).first()
         if existing is not None and existing.records.exists():
             return existing
-        folder = media_path(f"mocap/demo-actor-source-v{DEMO_ACTOR_VERSION}")
+        # A local source folder to import from (under MEDIA_ROOT, or the cache in S3 mode).
+        folder = media_store.scratch_path(f"mocap/demo-actor-source-v{DEMO_ACTOR_VERSION}")
         if not (folder / "metadata.csv").exists():
             write_demo_database(folder, repetitions=repetitions, seed=0, actors=tuple(ACTORS))
         return motion_database_import_folder(name=name, folder=folder, labels="metadata.csv")
