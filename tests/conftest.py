@@ -150,3 +150,107 @@ def django_db_setup(django_db_setup, django_db_blocker):
             "SELECT pg_terminate_backend(pid) FROM pg_stat_activity "
             "WHERE datname = current_database() AND pid <> pg_backend_pid()"
         )
+
+
+# -- media in a real S3 API (moto's standalone server) -------------------------------------------
+
+
+def _s3_answers(endpoint: str) -> bool:
+    import urllib.error
+    import urllib.request
+
+    try:
+        urllib.request.urlopen(endpoint, timeout=2).close()
+    except urllib.error.HTTPError:
+        return True  # an S3 error document is an answer
+    except OSError:
+        return False
+    return True
+
+
+def _moto_server_command() -> str | None:
+    import shutil
+    import sys
+
+    beside = Path(sys.executable).parent / "moto_server"
+    return str(beside) if beside.exists() else shutil.which("moto_server")
+
+
+@pytest.fixture(scope="session")
+def s3_endpoint():
+    """The URL of a real S3 API: ``KINOPSIS_TEST_S3_ENDPOINT`` (CI starts moto_server there).
+
+    Without it, a ``moto_server`` of this session's own on a free port when the command is
+    installed, else the test skips; in CI an endpoint that does not answer is a failure.
+    """
+    import socket
+    import subprocess
+    import time
+
+    endpoint = os.environ.get("KINOPSIS_TEST_S3_ENDPOINT", "").rstrip("/")
+    if endpoint and _s3_answers(endpoint):
+        yield endpoint
+        return
+    if IN_CI:
+        pytest.fail(f"CI needs an S3 API at KINOPSIS_TEST_S3_ENDPOINT (got {endpoint or 'nothing'})")
+    command = _moto_server_command()
+    if command is None:
+        pytest.skip("no S3 API: set KINOPSIS_TEST_S3_ENDPOINT or install moto[server]")
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    server = subprocess.Popen(
+        [command, "-H", "127.0.0.1", "-p", str(port)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
+    endpoint = f"http://127.0.0.1:{port}"
+    try:
+        deadline = time.monotonic() + 30
+        while not _s3_answers(endpoint):
+            if server.poll() is not None or time.monotonic() > deadline:
+                pytest.fail(f"moto_server did not start on {endpoint}")
+            time.sleep(0.2)
+        yield endpoint
+    finally:
+        server.terminate()
+        server.wait(timeout=10)
+
+
+@pytest.fixture
+def s3_media(s3_endpoint, settings, monkeypatch, tmp_path):
+    """Media in a fresh private bucket of the S3 API, for this test only.
+
+    Sets boto3's standard environment (endpoint, keys, region) and ``KINOPSIS_MEDIA_BUCKET``,
+    and the settings base.py derives from them (``STORAGES["default"]``, the CSP's media
+    origins); returns a namespace with ``bucket``, ``endpoint`` and a boto3 ``client``.
+    """
+    import types
+    import uuid
+
+    import boto3
+
+    from webapp.settings.base import media_origins, media_storage
+
+    bucket = f"kinopsis-test-{uuid.uuid4().hex[:16]}"
+    environ = {
+        "AWS_ENDPOINT_URL_S3": s3_endpoint,
+        "AWS_ACCESS_KEY_ID": "testing",
+        "AWS_SECRET_ACCESS_KEY": "testing",
+        "AWS_DEFAULT_REGION": "us-east-1",
+        "KINOPSIS_MEDIA_BUCKET": bucket,
+    }
+    for name, value in environ.items():
+        monkeypatch.setenv(name, value)
+    for name in ("AWS_ENDPOINT_URL", "AWS_PROFILE", "AWS_SESSION_TOKEN", "KINOPSIS_MEDIA_ADDRESSING_STYLE"):
+        monkeypatch.delenv(name, raising=False)
+    client = boto3.client("s3", endpoint_url=s3_endpoint, region_name="us-east-1")
+    client.create_bucket(Bucket=bucket)
+
+    settings.KINOPSIS_MEDIA_BUCKET = bucket
+    settings.KINOPSIS_MEDIA_CACHE_DIR = tmp_path / "media-cache"
+    settings.STORAGES = {**settings.STORAGES, "default": media_storage(bucket)}
+    origins = media_origins(bucket, environ=os.environ)
+    directives = dict(settings.CONTENT_SECURITY_POLICY["DIRECTIVES"])
+    directives["img-src"] = [*directives["img-src"], *origins]
+    directives["media-src"] = [*directives["media-src"], *origins]
+    settings.CONTENT_SECURITY_POLICY = {**settings.CONTENT_SECURITY_POLICY, "DIRECTIVES": directives}
+    return types.SimpleNamespace(bucket=bucket, endpoint=s3_endpoint, client=client, origins=origins)
