@@ -267,3 +267,31 @@ def test_nginx_serves_the_internal_location_from_the_media_folder():
     conf = (Path(__file__).resolve().parents[2] / "deploy" / "nginx.conf").read_text()
     block = conf.split("location /protected-media/", 1)[1].split("}", 1)[0]
     assert "internal;" in block and "alias" in block
+
+
+def test_a_cdn_base_url_serves_the_public_names_only(s3_media, settings, make_live_study):
+    from webapp.settings.base import media_origins
+
+    settings.KINOPSIS_MEDIA_CDN_URL = "https://cdn.example.org/media"
+    clip = Clip.objects.filter(group__study=make_live_study(n_groups=1, n_clips=1)).get()
+    assert clip.video.url == f"https://cdn.example.org/media/{clip.video.name}"
+    assert media_store.public_url("reports/x/report.html").startswith(s3_media.endpoint)
+    origins = media_origins(s3_media.bucket, cdn_url=settings.KINOPSIS_MEDIA_CDN_URL, environ={})
+    assert origins[0] == "https://cdn.example.org"
+    assert f"https://{s3_media.bucket}.s3.amazonaws.com" in origins
+    assert media_origins("", cdn_url="https://cdn.example.org") == []  # the filesystem: none
+
+
+@pytest.mark.parametrize("module", ["production", "test", "local"])
+def test_every_environment_keeps_the_bucket_when_it_is_set(module):
+    import os
+    import subprocess
+    import sys
+
+    env = {**os.environ, "KINOPSIS_MEDIA_BUCKET": "lab-media", "DJANGO_SECRET_KEY": "x" * 50}
+    code = (
+        f"import webapp.settings.{module} as s; print(s.STORAGES['default']['BACKEND'], "
+        "s.STORAGES['default']['OPTIONS']['bucket_name'])"
+    )
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["studies.media_store.MediaS3Storage", "lab-media"]
