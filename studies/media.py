@@ -39,6 +39,7 @@ from django.utils._os import safe_join
 from django.views.decorators.http import require_safe
 
 from studies import media_store
+from studies.media_names import CONTENT_TYPES, content_type, is_public_name
 from synthesis.codecs import CODECS  # settings only (numpy): no encoder is loaded
 
 __all__ = [
@@ -55,29 +56,12 @@ __all__ = [
     "REPORT_CSP",
 ]
 
-# The only public media: a kind, a 32-hex-digit name, an extension of a type served inline.
-_PUBLIC = re.compile(r"^(clips|posters)/[0-9a-f]{32}\.(webm|mp4|png|jpg)$")
-_CONTENT_TYPES = {
-    ".webm": "video/webm",
-    ".mp4": "video/mp4",
-    ".png": "image/png",
-    ".jpg": "image/jpeg",
-    ".html": "text/html; charset=utf-8",
-    ".csv": "text/csv; charset=utf-8",
-    ".json": "application/json",
-    ".svg": "image/svg+xml",
-    ".bvh": "text/plain; charset=utf-8",
-}
+_CONTENT_TYPES = CONTENT_TYPES
 _VIDEO_SUFFIXES = {".webm", ".mp4"}
 _RANGE = re.compile(r"^bytes=(\d*)-(\d*)$")
 # A report opened in the browser runs no script, loads nothing, submits nothing, and cannot
 # reach the admin's origin (``sandbox`` without ``allow-same-origin`` gives it an opaque one).
 REPORT_CSP = "sandbox; default-src 'none'; img-src data:; style-src 'unsafe-inline'; frame-ancestors 'none'"
-
-
-def is_public_name(name: str) -> bool:
-    """Whether a storage name is one of the public kinds (a clip's video or poster)."""
-    return bool(_PUBLIC.match(name))
 
 
 def random_public_name(kind: str, suffix: str) -> str:
@@ -101,11 +85,6 @@ def _public_name(kind: str, stem: str, suffix: str) -> str:
     if not is_public_name(name):
         raise ValueError(f"not a public media name: {name!r}")
     return name
-
-
-def content_type(name: str) -> str:
-    """The Content-Type a media file of this name is served with."""
-    return _CONTENT_TYPES.get(Path(name).suffix.lower(), "application/octet-stream")
 
 
 def video_sources(name: str, url: str, *, renditions: list[str] | None = None) -> list[dict[str, str]]:

@@ -34,6 +34,8 @@ from django.conf import settings
 from django.core.files.storage import Storage, storages
 from storages.backends.s3 import S3Storage
 
+from studies.media_names import content_type, is_public_name
+
 __all__ = [
     "MediaS3Storage",
     "MediaIntegrityError",
@@ -71,8 +73,6 @@ class MediaS3Storage(S3Storage):
     """
 
     def url(self, name, parameters=None, expire=None, http_method=None):
-        from studies.media import is_public_name
-
         if not is_public_name(name):
             return self.unsigned_connection.meta.client.generate_presigned_url(
                 "get_object", Params={"Bucket": self.bucket_name, "Key": self._normalize_name(name)}
@@ -178,12 +178,6 @@ def staging_dir(parent: str | os.PathLike) -> Iterator[Path]:
         shutil.rmtree(tmp, ignore_errors=True)
 
 
-def _content_type(name: str) -> str:
-    from studies.media import content_type
-
-    return content_type(name)
-
-
 def _put(client, *, bucket: str, key: str, body, **extra) -> None:
     """One PUT of ``body``; the SDK sends its SHA-256, which the store checks and keeps."""
     client.put_object(Bucket=bucket, Key=key, Body=body, ChecksumAlgorithm="SHA256", **extra)
@@ -217,7 +211,7 @@ def save_file(name: str | os.PathLike, source: str | os.PathLike) -> str:
             bucket=_s3().bucket_name,
             key=_key(name),
             body=body,
-            ContentType=_content_type(name),
+            ContentType=content_type(name),
             Metadata={"sha256": digest},
         )
     cached = _cache_dir() / name
@@ -354,7 +348,7 @@ def private_url(name: str, *, download_name: str, inline: bool) -> str:
         "Bucket": _s3().bucket_name,
         "Key": _key(name),
         "ResponseContentDisposition": f'{disposition}; filename="{download_name}"',
-        "ResponseContentType": _content_type(name),
+        "ResponseContentType": content_type(name),
         "ResponseCacheControl": "private, no-store",
     }
     return _client().generate_presigned_url(

@@ -11,7 +11,6 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
-import tempfile
 from pathlib import Path
 
 from django.db import transaction
@@ -88,8 +87,9 @@ def job_run(*, job: StimulusJob) -> StimulusJob:
         local = media_store.local_path(rel)
         info, checksum = stimulus.probe(local), file_sha256(local)
     else:
-        with tempfile.TemporaryDirectory(prefix="kinopsis-render-") as tmp:
-            out, poster = Path(tmp) / "clip.webm", Path(tmp) / "poster.png"
+        # Beside the clips on the filesystem (hidden, never served), else the system's temp folder.
+        with media_store.staging_dir("clips") as tmp:
+            out, poster = tmp / "clip.webm", tmp / "poster.png"
             renditions = stimulus.render(
                 _motion_for(job),
                 out,

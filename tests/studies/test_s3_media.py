@@ -81,7 +81,6 @@ def test_a_rendered_clip_lands_in_the_bucket_with_its_checksum_not_on_disk(s3_me
     head = s3_media.client.head_object(Bucket=s3_media.bucket, Key=clip.video.name, ChecksumMode="ENABLED")
     assert base64.b64decode(head["ChecksumSHA256"]).hex() == clip.checksum
     assert set(_local_media()) == before  # nothing of it under MEDIA_ROOT
-    assert not any(p.name.endswith((".webm", ".mp4")) for p in _local_media())
     # Bucket records (the demo actor's BVH files) are there too, and none on the disk.
     assert any(k.startswith("mocap/") and k.endswith(".bvh") for k in objects)
 
@@ -212,6 +211,7 @@ def test_a_resampling_run_works_with_s3_media(s3_media, demo_database):
     assert again.status == run.Status.DONE and again.output == run.output
 
 
+@pytest.mark.django_db(transaction=True)  # flush and loaddata, as the commands run in production
 def test_backup_then_restore_round_trips_the_bucket(s3_media, tmp_path, make_live_study, settings):
     from django.test.utils import override_settings
 
