@@ -21,12 +21,12 @@ from django.utils.html import format_html, format_html_join
 from studies.dashboard import study_dashboard, study_timeline, timeline_svg
 from studies.forms import ClipQuickAddForm
 from studies.models import Clip, Report, StimulusJob, Study
-from studies.selectors import study_progress
+from studies.selectors import study_generation_progress, study_progress
 from studies.services import ServiceError
 from studies.services.reports import report_request
 from studies.services.studies import study_close, study_duplicate, study_launch, study_missing_clips
 
-__all__ = ["StudyDeskMixin", "report_state", "duration_text"]
+__all__ = ["StudyDeskMixin", "report_state", "generation_state", "duration_text"]
 
 
 def _require(request: HttpRequest, perm: str) -> None:
@@ -71,6 +71,13 @@ def report_state(study: Study) -> dict:
     since = timezone.localtime(report.created_at).strftime("%H:%M")
     label = "building on a worker" if report.status == Report.Status.RUNNING else "queued for a worker"
     return {"status": report.status, "label": f"{label} (since {since})…", "url": "", "error": ""}
+
+
+def generation_state(study: Study) -> dict | None:
+    """The study's stimulus generation for the desk (``studies.progress``), or None when it
+    has none (clips uploaded by hand)."""
+    progress = study_generation_progress(study=study, now=timezone.now())
+    return progress.as_dict() if progress.total else None
 
 
 def _clip_status(clip: Clip) -> tuple[str, str]:
@@ -206,6 +213,7 @@ class StudyDeskMixin:
             "progress": progress,
             "clips": clip_rows,
             "report": report_state(study),
+            "generation": generation_state(study),
             "publish": publish,
             "landing": landing,
             "launched": study.launched_at,
@@ -315,7 +323,12 @@ class StudyDeskMixin:
         _require(request, "studies.view_study")
         study = get_object_or_404(Study, pk=pk)
         return JsonResponse(
-            {"status": study.status, "groups": study_progress(study=study), "report": report_state(study)}
+            {
+                "status": study.status,
+                "groups": study_progress(study=study),
+                "report": report_state(study),
+                "generation": generation_state(study),
+            }
         )
 
     # --- the dashboard --------------------------------------------------------------------

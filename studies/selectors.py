@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 from collections.abc import Iterable, Iterator
+from datetime import datetime
 from typing import IO
 
 import numpy as np
@@ -14,7 +15,8 @@ from analysis.codebook import export_datapackage
 from analysis.io import REQUIRED_COLUMNS
 from analysis.spreadsheet import safe_row
 from studies.media import video_sources
-from studies.models import Group, Participant, Response, Study
+from studies.models import Clip, Group, Participant, ResampleRun, Response, StimulusJob, Study
+from studies.progress import GenerationProgress, WorkItem, generation_progress
 from studies.schedule import trial_plan
 from studies.viewing import VIEWING_FIELDS
 
@@ -25,6 +27,7 @@ __all__ = [
     "iter_responses_csv",
     "responses_frame",
     "study_progress",
+    "study_generation_progress",
     "study_preview_context",
     "export_codebook",
 ]
@@ -174,6 +177,22 @@ def study_progress(*, study: Study) -> list[dict]:
         }
         for g in rows
     ]
+
+
+def study_generation_progress(*, study: Study, now: datetime) -> GenerationProgress:
+    """The study's stimulus generation so far: its clip renders, its re-sampling runs and the
+    clips waiting for them (see :func:`studies.progress.generation_progress`)."""
+    items = [
+        WorkItem(status, queued, finished)
+        for status, queued, finished in StimulusJob.objects.filter(clip__group__study=study).values_list(
+            "status", "queued_at", "finished_at"
+        )
+    ]
+    waiting = Clip.objects.filter(group__study=study, resample_run__isnull=False, job__isnull=True)
+    items += [WorkItem("waiting")] * waiting.count()
+    runs = ResampleRun.objects.filter(clips__group__study=study).distinct()
+    items += [WorkItem(*row) for row in runs.values_list("status", "queued_at", "finished_at")]
+    return generation_progress(items, now=now)
 
 
 def study_preview_context(*, study: Study, group: Group, seed: int | None = None) -> dict:

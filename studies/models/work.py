@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from django.db import models
 from django.db.models import Q
+from django.utils import timezone
 
 from studies.models.common import WorkStatus
 from studies.models.design import Clip, Study
@@ -91,6 +92,8 @@ class ResampleRun(models.Model):
     report = models.JSONField(default=dict, blank=True)
     error = models.TextField(blank=True)
     dispatched_at = models.DateTimeField(null=True, blank=True, help_text="When the broker took it.")
+    queued_at = models.DateTimeField(default=timezone.now, help_text="When it was last queued.")
+    finished_at = models.DateTimeField(null=True, blank=True, help_text="When it last finished.")
     updated_at = models.DateTimeField(auto_now=True)
 
     class Meta:
@@ -150,6 +153,8 @@ class StimulusJob(models.Model):
     attempts = models.PositiveSmallIntegerField(default=0)
     error = models.TextField(blank=True)
     dispatched_at = models.DateTimeField(null=True, blank=True, help_text="When the broker took it.")
+    queued_at = models.DateTimeField(default=timezone.now, help_text="When it was last queued.")
+    finished_at = models.DateTimeField(null=True, blank=True, help_text="When it last finished.")
     updated_at = models.DateTimeField(auto_now=True)
 
     class Meta:

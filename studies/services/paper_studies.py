@@ -27,9 +27,13 @@ __all__ = [
     "runs_after_resample",
     "resample_run_finish",
     "demo_study_build",
+    "STUDY1_SLUG",
+    "STUDY2_SLUG",
 ]
 
 SIZE = (640, 480)
+STUDY1_SLUG = "study1-representation"
+STUDY2_SLUG = "study2-source"
 STYLE_GROUP = {"stick": "full body", "points": "end-effector trajectories"}
 
 
@@ -95,7 +99,7 @@ def _check_labels(study: Study, emotions: set[str]) -> None:
 def study1_build(
     *,
     database: MotionDatabase,
-    slug: str = "study1-representation",
+    slug: str = STUDY1_SLUG,
     name: str = "Study 1: representation",
     n_sets: int = 5,
     seed: int = 1,
@@ -139,7 +143,7 @@ def study2_build(
     *,
     database: MotionDatabase,
     actor: str | None = None,
-    slug: str = "study2-source",
+    slug: str = STUDY2_SLUG,
     name: str = "Study 2: generation source",
     seed: int = 2,
     n_frames: int = 30_000,
@@ -205,8 +209,16 @@ def study2_build(
     return study
 
 
+@transaction.atomic
 def runs_after_resample(*, study: Study) -> bool:
-    """Select candidates automatically where asked and finalize the study when all runs are ready."""
+    """Select candidates automatically where asked and finalize the study when all runs are ready.
+
+    Every re-sampling task calls this when its run is done, and on workers several finish at
+    once. The study's row lock makes the calls take turns: each task has committed its run
+    as done before it waits here, so the last one in sees every run done (no lost step) and
+    the ones after it find the clips' jobs already made (no second start).
+    """
+    Study.objects.select_for_update().get(pk=study.pk)
     clips = Clip.objects.filter(group__study=study, resample_run__isnull=False)
     runs = list(ResampleRun.objects.filter(clips__in=clips).distinct())
     if any(r.status != ResampleRun.Status.DONE for r in runs):

@@ -140,21 +140,24 @@ def run_execute(*, run: ResampleRun) -> ResampleRun:
         run.report = manifest["report"]
     _render_previews(run)
     run.status = ResampleRun.Status.DONE
-    run.save(update_fields=["output", "report", "status", "updated_at"])
+    run.finished_at = timezone.now()
+    run.save(update_fields=["output", "report", "status", "finished_at", "updated_at"])
     return run
 
 
 def run_fail(*, run_id: int, error: str) -> None:
     """Mark the run failed with the reason (the experimenter sees it and can retry)."""
+    now = timezone.now()
     ResampleRun.objects.filter(pk=run_id).update(
-        status=ResampleRun.Status.FAILED, error=error[:4000], updated_at=timezone.now()
+        status=ResampleRun.Status.FAILED, error=error[:4000], updated_at=now, finished_at=now
     )
 
 
 def run_retry(*, run: ResampleRun) -> None:
     """Queue ``run`` again (after a failure, or a run a dead worker left running)."""
+    now = timezone.now()
     ResampleRun.objects.filter(pk=run.pk).update(
-        status=ResampleRun.Status.QUEUED, error="", updated_at=timezone.now()
+        status=ResampleRun.Status.QUEUED, error="", updated_at=now, queued_at=now, finished_at=None
     )
     enqueue_on_commit(RESAMPLE, ResampleRun, run.pk)
 

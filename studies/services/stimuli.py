@@ -106,16 +106,18 @@ def job_run(*, job: StimulusJob) -> StimulusJob:
         clip.duration_s = info["duration_s"]
         clip.checksum = file_sha256(out)
         clip.save(update_fields=["video", "poster", "duration_s", "checksum"])
+        now = timezone.now()
         StimulusJob.objects.filter(pk=job.pk).update(
-            status=StimulusJob.Status.DONE, error="", updated_at=timezone.now()
+            status=StimulusJob.Status.DONE, error="", updated_at=now, finished_at=now
         )
     job.refresh_from_db()
     return job
 
 
 def job_fail(*, job_id: int, error: str) -> None:
+    now = timezone.now()
     StimulusJob.objects.filter(pk=job_id).update(
-        status=StimulusJob.Status.FAILED, error=error[:4000], updated_at=timezone.now()
+        status=StimulusJob.Status.FAILED, error=error[:4000], updated_at=now, finished_at=now
     )
 
 
@@ -125,7 +127,10 @@ def jobs_enqueue(*, study: Study, include_failed: bool = True) -> int:
     ids = list(
         StimulusJob.objects.filter(clip__group__study=study, status__in=states).values_list("pk", flat=True)
     )
-    StimulusJob.objects.filter(pk__in=ids).update(status=StimulusJob.Status.QUEUED, error="")
+    # One instant for the batch: the progress estimate starts its session there.
+    StimulusJob.objects.filter(pk__in=ids).update(
+        status=StimulusJob.Status.QUEUED, error="", queued_at=timezone.now(), finished_at=None
+    )
     for pk in ids:
         enqueue_on_commit(RENDER_CLIP, StimulusJob, pk)
     return len(ids)
@@ -133,7 +138,9 @@ def jobs_enqueue(*, study: Study, include_failed: bool = True) -> int:
 
 def job_retry(*, job: StimulusJob) -> None:
     """Queue ``job`` again (after a failure, or a render a dead worker left running)."""
-    StimulusJob.objects.filter(pk=job.pk).update(status=StimulusJob.Status.QUEUED, error="")
+    StimulusJob.objects.filter(pk=job.pk).update(
+        status=StimulusJob.Status.QUEUED, error="", queued_at=timezone.now(), finished_at=None
+    )
     enqueue_on_commit(RENDER_CLIP, StimulusJob, job.pk)
 
 

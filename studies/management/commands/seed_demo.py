@@ -3,7 +3,8 @@
 Writes the procedural demo actor's motion database, imports it, builds the ``demo`` study
 (full body vs end-effector trajectories) and the paper's two studies from it, renders their
 clips (in-process without a broker; on the workers with one), launches whatever is ready,
-and prints the links.
+and prints the links. A progress bar per study shows the generation (in-process; with
+workers and ``--follow``, until their clips are done).
 """
 
 from __future__ import annotations
@@ -12,14 +13,22 @@ import os
 import secrets
 from pathlib import Path
 
+from celery import current_app
 from django.conf import settings
 from django.contrib.auth.models import User
 from django.core.management.base import BaseCommand
 
+from studies.generation_bars import GenerationBars
 from studies.links import platform_link
 from studies.models import MotionDatabase, Study
 from studies.services.motion_db import motion_database_import_folder
-from studies.services.paper_studies import demo_study_build, study1_build, study2_build
+from studies.services.paper_studies import (
+    STUDY1_SLUG,
+    STUDY2_SLUG,
+    demo_study_build,
+    study1_build,
+    study2_build,
+)
 from studies.services.stimuli import media_path
 from studies.services.studies import study_launch, study_missing_clips
 from studies.services.work import resume_generation
@@ -57,21 +66,45 @@ class Command(BaseCommand):
             "--frames", type=int, default=30_000, help="length of study 2's re-sampled sequences (frames)"
         )
         parser.add_argument("--repetitions", type=int, default=3, help="takes per clip in the demo database")
+        parser.add_argument(
+            "--follow",
+            action="store_true",
+            help="with workers, wait for the clips (a progress bar per study) before printing the links",
+        )
 
     def handle(
-        self, *args, base_url: str, no_paper: bool, paper_only: bool, frames: int, repetitions: int, **options
+        self,
+        *args,
+        base_url: str,
+        no_paper: bool,
+        paper_only: bool,
+        frames: int,
+        repetitions: int,
+        follow: bool,
+        **options,
     ) -> None:
         password = self._experimenter()
         database = self._database(repetitions)
-        studies = [] if paper_only else [demo_study_build(database=database, **STUDY_TEXT)]
-        if not no_paper:
-            self.stdout.write("building the paper's studies (rendering clips; a minute or two)...")
-            one = study1_build(database=database, **STUDY_TEXT)
-            two = study2_build(database=database, n_frames=frames, **STUDY_TEXT)
-            one.exclusive_with.add(two)
-            studies += [one, two]
-        for study in studies:
-            resume_generation(study=study)
+        slugs = ([] if paper_only else ["demo"]) + ([] if no_paper else [STUDY2_SLUG, STUDY1_SLUG])
+        # The bars write to the raw stream: Django's wrapper would end each redraw with a newline.
+        bars = GenerationBars(slugs, file=self.stderr._out)
+        try:
+            with bars.in_process():
+                studies = [] if paper_only else [demo_study_build(database=database, **STUDY_TEXT)]
+                if not no_paper:
+                    self.stdout.write("building the paper's studies (rendering clips)...")
+                    # Study 2 first: its re-sampling runs are the longest tasks and its
+                    # renders wait for them (see build_paper_studies).
+                    two = study2_build(database=database, n_frames=frames, **STUDY_TEXT)
+                    one = study1_build(database=database, **STUDY_TEXT)
+                    one.exclusive_with.add(two)
+                    studies += [one, two]
+                for study in studies:
+                    resume_generation(study=study)
+            if follow and not current_app.conf.task_always_eager:
+                bars.follow()
+        finally:
+            bars.close()
         self.stdout.write("")
         for study in studies:
             study.refresh_from_db()

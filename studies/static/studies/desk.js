@@ -1,5 +1,6 @@
 // The study page's live figures: every 15 s while the tab is visible, the conditions'
-// counts and the report's state are read from the desk's JSON view and written in place.
+// counts, the stimuli's generation (done / total, time left) and the report's state are
+// read from the desk's JSON view and written in place.
 (() => {
   "use strict";
   const desk = document.getElementById("desk");
@@ -43,6 +44,18 @@
     }
   };
 
+  const showGeneration = (generation) => {
+    const box = document.getElementById("desk-generation");
+    if (!box || !generation) return;
+    const bar = box.querySelector("progress");
+    bar.max = generation.total;
+    bar.value = generation.done;
+    box.querySelector('[data-gen="count"]').textContent = `${generation.done} / ${generation.total} done`;
+    box.querySelector('[data-gen="failed"]').textContent = generation.failed ? `· ${generation.failed} failed` : "";
+    box.querySelector('[data-gen="eta"]').textContent = `· ${generation.eta}`;
+    box.classList.toggle("desk-generation-finished", generation.finished);
+  };
+
   const refresh = async () => {
     if (document.hidden) return;
     try {
@@ -51,6 +64,7 @@
       const data = await response.json();
       showGroups(data.groups || []);
       if (data.report) showReport(data.report);
+      showGeneration(data.generation);
     } catch (error) {
       // Offline for a moment: the next tick tries again.
     }
