@@ -80,6 +80,14 @@ def generation_state(study: Study) -> dict | None:
     return progress.as_dict() if progress.total else None
 
 
+def _first_problems(problems: list[str], *, shown: int = 3) -> list[str]:
+    # A study being generated misses every clip (110 for the paper's): the note names a few
+    # and counts the rest, so the progress and the buttons stay in view.
+    if len(problems) <= shown + 1:
+        return problems
+    return [*problems[:shown], f"and {len(problems) - shown} more"]
+
+
 def _clip_status(clip: Clip) -> tuple[str, str]:
     """(css class, text) of a clip's state on the desk."""
     job = getattr(clip, "job", None)
@@ -209,7 +217,7 @@ class StudyDeskMixin:
             "can": can,
             "is_draft": is_draft,
             "is_live": study.status == Study.Status.LIVE,
-            "problems": study_missing_clips(study=study) if is_draft else [],
+            "problems": _first_problems(study_missing_clips(study=study)) if is_draft else [],
             "progress": progress,
             "clips": clip_rows,
             "report": report_state(study),

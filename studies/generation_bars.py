@@ -4,7 +4,9 @@
 re-sampling runs, and the estimate of the time left (:mod:`studies.progress`). With
 workers the bars follow the database until every item is done or failed; in-process
 (eager, no broker) the work runs inside the build itself, so the bars are refreshed after
-each task from Celery's ``task_postrun`` signal, which eager tasks send too.
+each task from Celery's ``task_postrun`` signal, which eager tasks send too. Written to a
+file or a pipe (``make demo``'s log) rather than a terminal, each change is one plain line
+instead: tqdm's bars would redraw in place with cursor moves a log cannot show.
 """
 
 from __future__ import annotations
@@ -37,7 +39,24 @@ class GenerationBars:
         self.file = file
         self.mininterval = mininterval
         self.bars: dict[str, tqdm] = {}
+        self.lines: dict[str, str] = {}  # the last count written per study (plain output)
         self.finished: dict[str, bool] = {}
+        isatty = getattr(file, "isatty", None)
+        self.plain = not (isatty and isatty())
+
+    def _bar(self, slug: str, total: int) -> tqdm:
+        if slug not in self.bars:
+            self.bars[slug] = tqdm(
+                total=total,
+                desc=slug,
+                unit="item",
+                file=self.file,
+                mininterval=self.mininterval,
+                # tqdm's own ETA assumes the rate of this process's updates; ours is the
+                # study's (work finished on any worker), so the bar shows that instead.
+                bar_format="{desc}: {n}/{total} {percentage:3.0f}%|{bar}| [{elapsed}]{postfix}",
+            )
+        return self.bars[slug]
 
     def refresh(self) -> bool:
         """Update the bars from the database; return True when every study's generation is finished."""
@@ -49,24 +68,19 @@ class GenerationBars:
                 self.finished[slug] = False
                 continue
             progress = study_generation_progress(study=study, now=now)
-            bar = self.bars.get(slug)
-            if bar is None:
-                bar = self.bars[slug] = tqdm(
-                    total=progress.total,
-                    desc=slug,
-                    unit="item",
-                    file=self.file,
-                    mininterval=self.mininterval,
-                    dynamic_ncols=False,
-                    ncols=100,
-                    # tqdm's own ETA assumes the rate of this process's updates; ours is the
-                    # study's (work finished on any worker), so the bar shows that instead.
-                    bar_format="{desc}: {percentage:3.0f}%|{bar}| {n}/{total} [{elapsed}] {postfix}",
-                )
-            bar.total = progress.total
             failed = f", {progress.failed} failed" if progress.failed else ""
-            bar.set_postfix_str(f"{eta_text(progress)}{failed}", refresh=False)
-            bar.update(progress.done + progress.failed - bar.n)
+            status = f"{eta_text(progress)}{failed}"
+            count = f"{progress.done + progress.failed}/{progress.total}"
+            if self.plain:
+                if count != self.lines.get(slug):  # a line per item finished, not per poll
+                    self.lines[slug] = count
+                    self.file.write(f"{slug}: {count} {status}\n")
+                    self.file.flush()
+            else:
+                bar = self._bar(slug, progress.total)
+                bar.total = progress.total
+                bar.set_postfix_str(status, refresh=False)
+                bar.update(progress.done + progress.failed - bar.n)
             self.finished[slug] = progress.finished
         return all(self.finished.get(slug, False) for slug in self.slugs)
 

@@ -70,12 +70,12 @@ class GenerationProgress:
 def generation_progress(items: Iterable[WorkItem], *, now: datetime) -> GenerationProgress:
     """Count ``items`` and estimate the time left from the rate of the current session.
 
-    The session starts at the earliest ``queued_at`` of the items not yet finished: work
-    queued together (a build, or a resume after an interruption) shares that instant, so
-    items finished in an earlier session (before an interruption) do not inflate the rate.
-    The rate is the items of the session finished per second since it started; the time
-    left is the unfinished items over that rate. No item finished yet in the session, or
-    nothing left: no rate, and no estimate (or 0 when nothing is left).
+    The session starts at the earliest ``queued_at`` of the items not yet finished (a build,
+    or a resume after an interruption). Its rate is the items finished since then per second
+    since then, so items finished in an earlier session (before an interruption) do not
+    inflate it; the time left is the unfinished items over that rate. Nothing finished yet
+    in the session (or only items still waiting to be queued): no rate and no estimate;
+    nothing left: an estimate of 0.
     """
     items = list(items)
     done = sum(i.status == "done" for i in items)
@@ -90,7 +90,7 @@ def generation_progress(items: Iterable[WorkItem], *, now: datetime) -> Generati
     start = min(starts)
     elapsed = (now - start).total_seconds()
     finished = sum(
-        1 for i in items if i.status in _FINISHED and i.queued_at is not None and i.queued_at >= start
+        1 for i in items if i.status in _FINISHED and i.finished_at is not None and i.finished_at >= start
     )
     if finished == 0 or elapsed <= 0:
         return GenerationProgress(done, failed, running, len(items), None, None)

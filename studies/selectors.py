@@ -188,9 +188,9 @@ def study_generation_progress(*, study: Study, now: datetime) -> GenerationProgr
             "status", "queued_at", "finished_at"
         )
     ]
-    waiting = Clip.objects.filter(group__study=study, resample_run__isnull=False, job__isnull=True)
-    items += [WorkItem("waiting")] * waiting.count()
     runs = ResampleRun.objects.filter(clips__group__study=study).distinct()
+    if runs.exists():  # every clip's render waits for the runs (one framing for all of them)
+        items += [WorkItem("waiting")] * Clip.objects.filter(group__study=study, job__isnull=True).count()
     items += [WorkItem(*row) for row in runs.values_list("status", "queued_at", "finished_at")]
     return generation_progress(items, now=now)
 

@@ -66,3 +66,12 @@ def test_finished_and_empty_generations():
 def test_long_estimates_read_in_hours():
     items = [WorkItem("done", T0, _at(3600))] + [WorkItem("queued", T0)] * 3
     assert eta_text(generation_progress(items, now=_at(3600))) == "about 3 h 00 min left"
+
+
+def test_items_queued_a_moment_apart_share_the_session():
+    # Study 2's five runs are created one after the other: the first one queued finishes
+    # first, while the other four, queued milliseconds later, are still running.
+    items = [WorkItem("done", T0, _at(60))]
+    items += [WorkItem("running", _at(0.001 * k)) for k in range(1, 5)]
+    progress = generation_progress(items, now=_at(60))
+    assert progress.rate_per_min is not None and round(progress.eta_s) == 240

@@ -39,6 +39,11 @@ class Command(BaseCommand):
         parser.add_argument("--target", type=int, default=20, help="participants per group")
         parser.add_argument("--size", default="640x480", help="clip size in pixels, WIDTHxHEIGHT")
         parser.add_argument(
+            "--timeout",
+            type=float,
+            help="stop following the workers after this many seconds (the work goes on; exit status 1)",
+        )
+        parser.add_argument(
             "--no-follow",
             action="store_true",
             help="return once the work is queued, without following the workers' progress",
@@ -54,6 +59,7 @@ class Command(BaseCommand):
         selection: str,
         target: int,
         size: str,
+        timeout: float | None,
         no_follow: bool,
         **options,
     ) -> None:
@@ -84,7 +90,8 @@ class Command(BaseCommand):
                 if study in ("1", "both"):
                     built["1"] = study1_build(database=db, size=pixels, target_per_group=target)
             if not no_follow and not current_app.conf.task_always_eager:
-                bars.follow()
+                if not bars.follow(timeout_s=timeout):
+                    raise CommandError(f"the workers are still generating after {timeout:g} s")
         except (ServiceError, ValueError) as exc:
             raise CommandError(str(exc)) from None
         finally:
