@@ -23,9 +23,12 @@ install: $(VENV)/.installed
 demo: install
 	$(BIN)/python manage.py migrate --noinput
 	$(BIN)/python manage.py collectstatic --noinput --verbosity 0
-	$(BIN)/python manage.py seed_demo --no-paper --base-url http://$(HOST):$(PORT)
-	@echo "building the paper's two studies in the background (log: var/paper-studies.log)"
-	@nohup $(BIN)/python manage.py seed_demo --paper-only --base-url http://$(HOST):$(PORT) > var/paper-studies.log 2>&1 &
+	$(BIN)/python manage.py seed_demo --no-paper --defer-clips --base-url http://$(HOST):$(PORT)
+	@# The server starts now; the demo study's 10 clips render in the background (it goes live
+	@# when they are done, a minute or two), then the paper's two studies are built.
+	@echo "rendering the demo study, then building the paper's two studies, in the background (log: var/paper-studies.log)"
+	@nohup sh -c '$(BIN)/python manage.py seed_demo --no-paper --base-url http://$(HOST):$(PORT) && \
+		$(BIN)/python manage.py seed_demo --paper-only --base-url http://$(HOST):$(PORT)' > var/paper-studies.log 2>&1 &
 	$(BIN)/python manage.py runserver --noreload $(HOST):$(PORT)
 
 # Test files run in parallel, one process per core (at most 4: each e2e file starts servers,

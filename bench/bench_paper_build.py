@@ -151,9 +151,8 @@ def one_run(n_workers: int, *, frames: int, source: Path, work: Path, timeout: f
     finally:
         _stop(procs)
     load_after = os.getloadavg()
-    studies = json.loads(
-        _run([PYTHON, "manage.py", "shell", "-c", STUDY_TIMES], env, capture_output=True, text=True).stdout
-    )
+    shell = _run([PYTHON, "manage.py", "shell", "-c", STUDY_TIMES], env, capture_output=True, text=True)
+    studies = json.loads(shell.stdout.strip().splitlines()[-1])  # after the shell's own notes
     return {"workers": n_workers, "wall_s": wall, "studies": studies, "load": (load_before, load_after)}
 
 

@@ -100,15 +100,21 @@ def enqueue_on_commit(task, model, pk: int) -> None:
     transaction.on_commit(lambda: send(name, model, pk))
 
 
+# A clip or run queued less than this long ago is still being sent by its own commit (a
+# build sends its 80 renders one after another): the timer leaves it, or the task would run
+# twice. Past it, an unsent row is one the broker refused, and is sent again.
+SEND_GRACE_S = 60
+
+
 def requeue_pending() -> dict[str, int]:
     """Send the queued reports, clips and re-sampling runs the broker never took."""
     counts = {}
+    settled = timezone.now() - timedelta(seconds=SEND_GRACE_S)
     for kind, model, name in OUTBOX:
-        ids = list(
-            model.objects.filter(status=model.Status.QUEUED, dispatched_at__isnull=True).values_list(
-                "pk", flat=True
-            )
-        )
+        rows = model.objects.filter(status=model.Status.QUEUED, dispatched_at__isnull=True)
+        if model is not Report:  # reports are sent one at a time: no grace needed
+            rows = rows.filter(queued_at__lt=settled)
+        ids = list(rows.values_list("pk", flat=True))
         counts[kind] = sum(send(name, model, pk) for pk in ids)
     return counts
 

@@ -295,9 +295,14 @@ def demo_study_build(
     slug: str = "demo",
     action: str | None = None,
     size: tuple[int, int] = SIZE,
+    enqueue: bool = True,
     **study_fields,
 ) -> Study:
-    """A small two-group study (full body vs end-effector trajectories), one clip per emotion."""
+    """A small two-group study (full body vs end-effector trajectories), one clip per emotion.
+
+    With ``enqueue=False`` its renders stay queued, unsent: a later ``resume_generation`` (or
+    a worker's ``requeue_pending``) starts them, so a server can be up before they are done.
+    """
     from synthesis import stimulus  # heavy (numba, OpenCV): loaded when a study is built
 
     existing = Study.objects.filter(slug=slug).first()
@@ -331,5 +336,6 @@ def demo_study_build(
                 size=size,
                 framing=framing,
             )
-    jobs_enqueue(study=study)
+    if enqueue:
+        jobs_enqueue(study=study)
     return study

@@ -67,6 +67,11 @@ class Command(BaseCommand):
         )
         parser.add_argument("--repetitions", type=int, default=3, help="takes per clip in the demo database")
         parser.add_argument(
+            "--defer-clips",
+            action="store_true",
+            help="create the demo study without rendering its clips now (the next seed_demo renders them)",
+        )
+        parser.add_argument(
             "--follow",
             action="store_true",
             help="with workers, wait for the clips (a progress bar per study) before printing the links",
@@ -81,6 +86,7 @@ class Command(BaseCommand):
         frames: int,
         repetitions: int,
         follow: bool,
+        defer_clips: bool,
         **options,
     ) -> None:
         password = self._experimenter()
@@ -90,7 +96,11 @@ class Command(BaseCommand):
         bars = GenerationBars(slugs, file=self.stderr._out)
         try:
             with bars.in_process():
-                studies = [] if paper_only else [demo_study_build(database=database, **STUDY_TEXT)]
+                studies = (
+                    []
+                    if paper_only
+                    else [demo_study_build(database=database, enqueue=not defer_clips, **STUDY_TEXT)]
+                )
                 if not no_paper:
                     self.stdout.write("building the paper's studies (rendering clips)...")
                     # Study 2 first: its re-sampling runs are the longest tasks and its
@@ -99,7 +109,7 @@ class Command(BaseCommand):
                     one = study1_build(database=database, **STUDY_TEXT)
                     one.exclusive_with.add(two)
                     studies += [one, two]
-                for study in studies:
+                for study in [] if defer_clips else studies:
                     resume_generation(study=study)
             if follow and not current_app.conf.task_always_eager:
                 bars.follow()
