@@ -1,26 +1,31 @@
 """The stimulus pipeline on a real Celery worker consuming from Redis.
 
 A worker process is started against the test database and the same media folder. Tests:
-a study's clips are produced by the worker; a worker child killed with SIGKILL in the
-middle of a render leaves no broken clip, and the re-delivered task produces it.
+both paper studies fan out over the worker's two pool processes, each render and run once;
+a worker child killed with SIGKILL in the middle of a render leaves no broken clip, and the
+re-delivered task produces it.
 """
 
 from __future__ import annotations
 
 import contextlib
+import io
 import os
+import re
 import signal
 import subprocess
 import sys
 import time
+from collections import Counter
 from pathlib import Path
 
 import pytest
 from django.conf import settings
+from django.core.management import call_command
 from django.db import connection
 
-from studies.models import Clip, StimulusJob
-from studies.services.paper_studies import demo_study_build, study1_build, study2_build
+from studies.models import Clip, ResampleRun, StimulusJob, Study
+from studies.services.paper_studies import demo_study_build
 from studies.services.stimuli import media_path
 from synthesis.encode import probe_video
 from tests.support.processes import celery_producer
@@ -28,7 +33,6 @@ from webapp.celery import app as celery_app
 
 pytestmark = [pytest.mark.django_db(transaction=True), pytest.mark.services]
 ROOT = Path(__file__).resolve().parents[2]
-SMALL = (160, 120)
 
 
 def _worker_env(redis_url: str) -> dict:
@@ -125,15 +129,38 @@ def _assert_playable(study) -> None:
         assert info.n_frames > 10 and abs(info.duration_s - clip.duration_s) < 1e-6
 
 
-def test_both_paper_studies_build_on_the_worker(worker, demo_database):
-    one = study1_build(database=demo_database, size=SMALL)
-    two = study2_build(database=demo_database, n_frames=2_000, size=SMALL)
-    _wait(lambda: _all_done(one) and _all_done(two), timeout=900, worker=worker, what="both studies' clips")
+def test_both_paper_studies_fan_out_over_the_worker_processes_once(worker, demo_database):
+    # The command queues both studies and follows the workers until their work is finished.
+    err = io.StringIO()
+    call_command(
+        "build_paper_studies",
+        demo_database.name,
+        frames=2_000,
+        size="160x120",
+        timeout=900,
+        stdout=io.StringIO(),
+        stderr=err,
+    )
+    one, two = Study.objects.get(slug="study1-representation"), Study.objects.get(slug="study2-source")
+    assert _all_done(one) and _all_done(two), err.getvalue()[-2000:]
     assert one.groups.count() == 10 and two.groups.count() == 3
     assert Clip.objects.filter(group__study=two).count() == 30
     _assert_playable(one)
     _assert_playable(two)
-    assert "kinopsis.synthesis.render_clip" in worker.log_path.read_text()
+    # Every piece of work ran once: one render per clip, one run per emotion, none repeated
+    # (study 2's renders are started once however its five runs finish).
+    jobs = StimulusJob.objects.filter(clip__group__study__in=[one, two])
+    assert jobs.count() == 110 and set(jobs.values_list("attempts", flat=True)) == {1}
+    runs = ResampleRun.objects.all()
+    assert runs.count() == 5 and {r.status for r in runs} == {ResampleRun.Status.DONE}
+    log = worker.log_path.read_text()
+    succeeded = re.findall(r"/(ForkPoolWorker-\d+)\] Task (kinopsis\.synthesis\.\w+)\[[^]]+\] succeeded", log)
+    tasks = Counter(name for _, name in succeeded)
+    assert tasks == {"kinopsis.synthesis.render_clip": 110, "kinopsis.synthesis.resample": 5}, tasks
+    assert len({process for process, _ in succeeded}) == 2  # fanned out over both pool processes
+    # The progress lines reached the totals: 80 renders; 30 renders and 5 runs.
+    assert "study1-representation: 80/80 finished" in err.getvalue()
+    assert "study2-source: 35/35 finished" in err.getvalue()
 
 
 def _pool_children(pid: int) -> list[int]:
