@@ -41,6 +41,7 @@ def _worker_env(redis_url: str) -> dict:
         "DJANGO_SETTINGS_MODULE": "webapp.settings.test",
         "CELERY_BROKER_URL": redis_url,
         "KINOPSIS_TEST_MEDIA_ROOT": str(settings.MEDIA_ROOT),
+        "KINOPSIS_TEST_WORKER": "1",  # the worker sends the tasks its tasks start (not eager)
         "PYTHONPATH": str(ROOT),
     }
     db = connection.settings_dict

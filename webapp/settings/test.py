@@ -13,8 +13,10 @@ STORAGES = {  # no manifest needed in tests
     "staticfiles": {"BACKEND": "django.contrib.staticfiles.storage.StaticFilesStorage"},
 }
 
-# Tasks run in-process in tests unless a test starts a real worker on the Redis broker.
-CELERY_TASK_ALWAYS_EAGER = True
+# Tasks run in-process in tests unless a test starts a real worker on the Redis broker. That
+# worker sends the tasks its own tasks start (study 2's renders, once its runs are done) to
+# the broker too, as a production worker does, rather than running them inside the task.
+CELERY_TASK_ALWAYS_EAGER = os.environ.get("KINOPSIS_TEST_WORKER") != "1"  # noqa: F405
 
 if DATABASES["default"]["ENGINE"].endswith("sqlite3"):  # noqa: F405
     # A file, not :memory:, so the live-server concurrency tests exercise WAL and the
