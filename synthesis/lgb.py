@@ -9,7 +9,8 @@ Markov chain of order ``p`` over the states ``Y_t = (X_t, X_{t-1}, ..., X_{t-p+1
    :mod:`synthesis.lgb_search` for how). The radius adapts so the neighbourhood holds between
    ``k_min = 50`` and ``k_max = 100`` observations: a global radius ``r0`` (the median,
    over the observed states, of the distance to their ``(k_min + k_max) / 2``-th nearest
-   observed state) is used where it holds between ``k_min`` and ``k_max`` states; where it
+   observed state; above 50,000 states, over a seeded sample of them, see
+   :mod:`synthesis.lgb_index`) is used where it holds between ``k_min`` and ``k_max`` states; where it
    holds fewer it grows to the ``k_min``-th neighbour, where it holds more it shrinks to the
    ``k_max``-th. This needs the ``k_max`` nearest states per step, and unlike a fixed ``k`` it
    keeps the neighbourhood size tied to the local density of the data, while unlike a pure
@@ -65,6 +66,7 @@ from numpy.lib.stride_tricks import sliding_window_view
 from scipy.spatial import cKDTree
 
 from synthesis.lgb_checks import BACKENDS, _check_fit, _check_int, _walk_arguments
+from synthesis.lgb_index import RADIUS_SAMPLE, global_radius, state_grid, unique_rows
 from synthesis.lgb_search import CachedSearch, brute_force_query, build_cache, tree_query
 
 __all__ = ["BACKENDS", "LgbModel", "LgbResult", "lgb_fit", "lgb_generate", "lgb_resample"]
@@ -177,8 +179,7 @@ def _next_states(state_frames: np.ndarray, successor_frames: np.ndarray) -> np.n
     """For each pair, a state holding the frames of the state that follows it (or itself)."""
     n_states = len(state_frames)
     following = np.column_stack([successor_frames, state_frames[:, :-1]])
-    keys, inverse = np.unique(np.concatenate([state_frames, following]), axis=0, return_inverse=True)
-    inverse = inverse.reshape(-1)
+    keys, inverse = unique_rows(np.concatenate([state_frames, following]))
     holder = np.full(len(keys), -1, dtype=np.intp)
     holder[inverse[:n_states][::-1]] = np.arange(n_states)[::-1]  # lowest state per key
     nxt = holder[inverse[n_states:]]
@@ -193,6 +194,9 @@ def lgb_fit(
     k_min: int = 50,
     k_max: int = 100,
     n_candidates: int | None = None,
+    radius_sample: int = RADIUS_SAMPLE,
+    rng: np.random.Generator | int | None = 0,
+    workers: int = 1,
 ) -> LgbModel:
     """Collect the observed (state, successor) pairs of order ``p`` and index them.
 
@@ -219,6 +223,15 @@ def lgb_fit(
         frames: a larger ``K`` certifies more steps from the cache, but on 200 fps data
         (``S`` ~ 8,000) the fit then costs more than the generation saves
         (``bench/bench_lgb.py`` prints both).
+    radius_sample : int
+        Observed states whose ``(k_min + k_max) / 2``-th neighbour distance estimates the
+        global radius ``r0`` when there are more (50,000; every state below that): the
+        median of a seeded sample, within one percentile of the full computation's
+        distances but for a probability of 1e-4 (:mod:`synthesis.lgb_index`).
+    rng : numpy.random.Generator, int or None
+        Draws that sample (a fixed seed by default: the same data give the same model).
+    workers : int
+        Threads of the kd-tree queries of the fit (-1: every core).
 
     Returns
     -------
@@ -240,15 +253,14 @@ def lgb_fit(
     ]
     if not rows:
         raise ValueError(f"no path is longer than `order` = {order}: no observed succession")
-    pairs = np.unique(np.concatenate(rows, axis=0), axis=0)
+    pairs, _ = unique_rows(np.concatenate(rows, axis=0))
     state_frames = np.ascontiguousarray(pairs[:, -2::-1])  # newest first
     successor_frames = pairs[:, -1]
     states = frames[state_frames].reshape(len(pairs), -1)
     n_states = states.shape[0]
     k_min, k_max = min(k_min, n_states), min(k_max, n_states)
     tree = cKDTree(states)
-    k_mid = (k_min + k_max) // 2
-    distances, _ = tree.query(states, k=[k_mid])
+    radius = global_radius(tree, states, (k_min + k_max) // 2, sample=radius_sample, rng=rng, workers=workers)
     if n_candidates is None:
         n_candidates = max(N_CANDIDATES, 3 * k_max) if order == 1 else 0
     n_candidates = min(n_candidates, n_states, CACHE_BYTES // (8 * n_states))
@@ -263,7 +275,7 @@ def lgb_fit(
         order=order,
         k_min=k_min,
         k_max=k_max,
-        radius=float(np.median(distances)),
+        radius=radius,
         tree=tree,
         states_t=np.ascontiguousarray(states.T),
         candidates=candidates,
@@ -483,8 +495,13 @@ def _generate_compiled(
     successors = np.ascontiguousarray(model.frames[model.successor_frames])
     n_candidates = min(max(N_CANDIDATES, 3 * model.k_max) * (4 if order > 1 else 1), model.n_states)
     memo_size = min(n_frames, MEMO_BYTES // (24 * model.k_max + 8 * model.states.shape[1] + 64))
+    states = np.ascontiguousarray(model.states)
+    grid = state_grid(states, model.radius)
+    margin = 1e-9 * (float(np.abs(grid["projected"]).max()) + 1.0)
+    grid_args = tuple(grid[name] for name in ("axes", "origin")) + (float(grid["side"][0]),)
+    grid_args += tuple(grid[name] for name in ("shape", "start", "rows")) + (margin,)
     frames, chosen, sizes, counts, searches, fallbacks = lgb_generate_compiled(
-        np.ascontiguousarray(model.states),
+        states,
         successors,
         model.next_state.astype(np.int64),
         start,
@@ -497,6 +514,7 @@ def _generate_compiled(
         observed.astype(np.int64),
         n_candidates,
         memo_size,
+        grid_args,
     )
     first = model.state_frames[start, ::-1][:n_frames]  # oldest first
     out = np.empty((n_frames, model.n_dims))

@@ -30,63 +30,13 @@ import numpy as np
 from numba import njit, types
 from numba.typed import Dict
 
+from synthesis.lgb_grid import canonical as _canonical
+from synthesis.lgb_grid import grid_nearest
+from synthesis.lgb_grid import rows_d2 as _rows_d2
+
 __all__ = ["lgb_generate_compiled"]
 
 _SAFETY = 1e-9  # as synthesis.lgb_search._SAFETY
-
-
-@njit(cache=True)
-def _rows_d2(states, rows, start, stop, y, out):
-    """Squared distances ``out[i]`` of ``states[rows[i]]`` (m,) to ``y`` (m,) for ``i`` in
-    ``start .. stop - 1``, the coordinates summed as the kd-tree does: left to right
-    below 8, else in 4 accumulators over the blocks of 4, then the rest."""
-    m = y.shape[0]
-    if m < 8:
-        for i in range(start, stop):
-            row = states[rows[i]]
-            total = 0.0
-            for j in range(m):
-                d = row[j] - y[j]
-                total = total + d * d
-            out[i] = total
-        return
-    last = m // 4 * 4 - 4
-    y0, y1, y2, y3 = y[0], y[1], y[2], y[3]
-    for i in range(start, stop):
-        row = states[rows[i]]
-        d0, d1, d2, d3 = row[0] - y0, row[1] - y1, row[2] - y2, row[3] - y3
-        a0, a1, a2, a3 = d0 * d0, d1 * d1, d2 * d2, d3 * d3
-        for b in range(4, last + 1, 4):
-            d0, d1 = row[b] - y[b], row[b + 1] - y[b + 1]
-            d2, d3 = row[b + 2] - y[b + 2], row[b + 3] - y[b + 3]
-            a0, a1, a2, a3 = a0 + d0 * d0, a1 + d1 * d1, a2 + d2 * d2, a3 + d3 * d3
-        total = a0 + a1
-        total = total + a2
-        total = total + a3
-        for j in range(last + 4, m):
-            d = row[j] - y[j]
-            total = total + d * d
-        out[i] = total
-
-
-@njit(cache=True)
-def _canonical(d2, rows, count):
-    """Positions (count,) of ``d2[:count]`` sorted by distance, then by ``rows``."""
-    order = np.argsort(d2[:count], kind="mergesort")
-    start = 0
-    while start < count:  # ties: insertion sort of each run of equal distances by row
-        end = start + 1
-        while end < count and d2[order[end]] == d2[order[start]]:
-            end += 1
-        for i in range(start + 1, end):
-            item = order[i]
-            j = i - 1
-            while j >= start and rows[order[j]] > rows[item]:
-                order[j + 1] = order[j]
-                j -= 1
-            order[j + 1] = item
-        start = end
-    return order
 
 
 @njit(cache=True)
@@ -146,27 +96,29 @@ def _state_key(y):
 
 
 @njit(cache=True)
-def _neighbourhood(states, y, anchor, k_min, k_max, radius0, cand, cdist, built, work, near, dist, prefix):
+def _grid_search(states, y, k, grid, d2_all, rows_all):
+    """The ``k`` states nearest to ``y`` (rows, squared distances), as :func:`_nearest_all`."""
+    axes, origin, side, shape, start, rows, margin = grid
+    return grid_nearest(states, y, k, axes, origin, side, shape, start, rows, margin, d2_all, rows_all)
+
+
+@njit(cache=True)
+def _neighbourhood(states, y, cand_s, cdist_s, k_min, k_max, radius0, grid, work, near, dist, prefix):
     """The ``k_max`` states nearest to ``y`` into ``near`` / ``dist`` (canonical order).
 
-    Returns the next step's prefix length and whether the anchor's list certified the
-    result (False: every state was scanned).
+    ``cand_s`` / ``cdist_s`` are the anchor's candidate list and distances. Returns the
+    next step's prefix length and whether the anchor's list certified the result (False:
+    the grid answered).
     """
     d2_all, rows_all, d2p, rows_p = work
-    n_states, big_k = cand.shape
-    s = anchor
-    if not built[s]:
-        rows_s, d2_s = _nearest_all(states, states[s], big_k, d2_all, rows_all)
-        for j in range(big_k):
-            cand[s, j] = rows_s[j]
-            cdist[s, j] = math.sqrt(d2_s[j])
-        built[s] = True
-    outside = np.inf if big_k == n_states else cdist[s, big_k - 1]
+    n_states = states.shape[0]
+    big_k = cand_s.shape[0]
+    outside = np.inf if big_k == n_states else cdist_s[big_k - 1]
     size = prefix
     computed = 0  # the second pass only adds the distances the first did not compute
     for scan in range(2):
         for j in range(computed, size):
-            rows_p[j] = cand[s, j]
+            rows_p[j] = cand_s[j]
         _rows_d2(states, rows_p, computed, size, y, d2p)
         computed = size
         ranked = _smallest(d2p, rows_p, size, k_max)
@@ -177,8 +129,8 @@ def _neighbourhood(states, y, anchor, k_min, k_max, radius0, cand, cdist, built,
         if inside < k_max:
             kth = max(radius0, dist[k_min - 1])
         ball = kth + math.sqrt(d2p[0])  # cand[s, 0] duplicates the anchor
-        bound = cdist[s, size] if size < big_k else outside
-        need = np.searchsorted(cdist[s], ball / (1.0 - _SAFETY), side="right")
+        bound = cdist_s[size] if size < big_k else outside
+        need = np.searchsorted(cdist_s, ball / (1.0 - _SAFETY), side="right")
         if ball < bound * (1.0 - _SAFETY):
             for j in range(k_max):
                 near[j] = rows_p[ranked[j]]
@@ -187,7 +139,7 @@ def _neighbourhood(states, y, anchor, k_min, k_max, radius0, cand, cdist, built,
         if scan == 1 or need >= big_k:
             break
         size = need + 1
-    rows_k, d2_k = _nearest_all(states, y, k_max, d2_all, rows_all)
+    rows_k, d2_k = _grid_search(states, y, k_max, grid, d2_all, rows_all)
     for j in range(k_max):
         near[j] = rows_k[j]
         dist[j] = math.sqrt(d2_k[j])
@@ -251,6 +203,7 @@ def lgb_generate_compiled(
     observed,
     n_candidates,
     memo_size,
+    grid,
 ):
     """Generate frames ``order .. N-1`` of an LGB chain; see :func:`synthesis.lgb.lgb_generate`.
 
@@ -263,6 +216,8 @@ def lgb_generate_compiled(
     subdivisions : int; observed : int array of copied columns
     n_candidates : int, ``K`` (at most S)
     memo_size : int, states whose neighbourhood, weights and cells are kept for a revisit
+    grid : tuple, the grid of :func:`synthesis.lgb_index.state_grid` (``axes``, ``origin``,
+        ``side``, ``shape``, ``start``, ``rows``) and the projection's rounding margin
 
     Returns
     -------
@@ -277,9 +232,12 @@ def lgb_generate_compiled(
     chosen = np.empty(n_out, dtype=np.int64)
     sizes = np.empty(n_out, dtype=np.int64)
     cell_counts = np.empty(n_out, dtype=np.int64)
-    cand = np.empty((n_states, n_candidates), dtype=np.int64)
-    cdist = np.empty((n_states, n_candidates))
-    built = np.zeros(n_states, dtype=np.bool_)
+    # candidate lists of the anchors met so far, in a pool that doubles when full (an
+    # (S, K) table would reserve gigabytes at the paper's size for a few thousand lists)
+    pool_row = np.full(n_states, -1, dtype=np.int64)
+    cand = np.empty((min(n_states, 256), n_candidates), dtype=np.int64)
+    cdist = np.empty((min(n_states, 256), n_candidates))
+    used = 0
     work = (
         np.empty(n_states),
         np.empty(n_states, dtype=np.int64),
@@ -320,8 +278,22 @@ def lgb_generate_compiled(
                 codes[j] = memo_codes[slot, j]
         else:
             searches += 1
+            if pool_row[anchor] < 0:
+                if used == cand.shape[0]:
+                    grown = min(n_states, 2 * used)
+                    cand_new = np.empty((grown, n_candidates), dtype=np.int64)
+                    cdist_new = np.empty((grown, n_candidates))
+                    cand_new[:used], cdist_new[:used] = cand[:used], cdist[:used]
+                    cand, cdist = cand_new, cdist_new
+                rows_s, d2_s = _grid_search(states, states[anchor], n_candidates, grid, work[0], work[1])
+                for j in range(n_candidates):
+                    cand[used, j] = rows_s[j]
+                    cdist[used, j] = math.sqrt(d2_s[j])
+                pool_row[anchor] = used
+                used += 1
+            row = pool_row[anchor]
             prefix, certified = _neighbourhood(
-                states, y, anchor, k_min, k_max, radius0, cand, cdist, built, work, near, dist, prefix
+                states, y, cand[row], cdist[row], k_min, k_max, radius0, grid, work, near, dist, prefix
             )
             fallbacks += 0 if certified else 1
             k = np.searchsorted(dist, radius0, side="right")
