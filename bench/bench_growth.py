@@ -13,15 +13,20 @@ closed by transitions, section 5.3), then it times, in CPU seconds of one core:
   closed trajectories (kd-tree and global radius, no candidate cache);
 * ``gen tree``: ``--generate`` frames of each process with the numpy loop and the kd-tree
   search (log-time queries);
-* ``gen numba``: the same with the compiled loop (its candidate lists cost one pass over
-  the database per new anchor; skipped above ``--numba-max`` frames);
-* ``ik``: :func:`synthesis.ik.reconstruct` of every clip of the database (compiled).
+* ``gen numba``: the same with the compiled loop (its candidate lists and fallbacks come
+  from a grid of the states, :mod:`synthesis.lgb_grid`; skipped above ``--numba-max``
+  frames);
+* ``ik``: :func:`synthesis.ik.reconstruct_many` of every clip of the database (compiled)
+  over ``--ik-workers`` processes (2), in **wall** seconds (the other phases are CPU
+  seconds of this process).
 
-Each size runs in its own process, so ``peak MB`` is that size's peak resident memory. The
+Each size runs in its own process, so ``peak MB`` is that size's peak resident memory
+(``ik MB`` the largest of the IK workers'). The
 last columns give the growth exponent ``b`` of ``t ~ n^b`` between consecutive sizes
 (``n log n`` shows as ``b`` slightly above 1).
 
-Run: ``.venv/bin/python bench/bench_growth.py [--fractions 0.01,0.1,1] [--generate 30000]``.
+Run: ``.venv/bin/python bench/bench_growth.py [--fractions 0.01,0.1,1] [--generate 30000]
+[--ik-workers 2]``.
 Exits 0.
 """
 
@@ -60,7 +65,7 @@ def _database(n_frames: int):
     return motions, total
 
 
-def one(n_frames: int, n_generate: int, numba_max: int) -> dict:
+def one(n_frames: int, n_generate: int, numba_max: int, ik_workers: int) -> dict:
     """Time every phase for a database of about ``n_frames`` frames."""
     from synthesis import ik
     from synthesis.lgb import lgb_fit, lgb_generate
@@ -82,6 +87,7 @@ def one(n_frames: int, n_generate: int, numba_max: int) -> dict:
         lgb_fit(closed.frames[:, p.columns], closed.paths, order=p.order, n_candidates=0) for p in PROCESSES
     ]
     times["fit"] = time.process_time() - start
+    n_states = models[0].n_states
     for label, search, backend in (("gen tree", "kdtree", "numpy"), ("gen numba", "cached", "numba")):
         if backend == "numba" and total > numba_max:
             times[label] = None
@@ -97,12 +103,14 @@ def one(n_frames: int, n_generate: int, numba_max: int) -> dict:
                 backend=backend,
             )
         times[label] = time.process_time() - start
-    start = time.process_time()
-    for motion in motions:
-        ik.reconstruct(motion)
-    times["ik"] = time.process_time() - start
+    del models
+    start = time.perf_counter()
+    for _ in ik.reconstruct_many(motions, workers=ik_workers):
+        pass  # the reconstructions are dropped as they come: the database is not held twice
+    times["ik"] = time.perf_counter() - start
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # kB -> MB (Linux)
-    return {"n_frames": total, "states": models[0].n_states, "times": times, "peak_mb": peak}
+    ik_peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+    return {"n_frames": total, "states": n_states, "times": times, "peak_mb": peak, "ik_mb": ik_peak}
 
 
 def _fmt(value: float | None) -> str:
@@ -117,19 +125,21 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--full", type=int, default=FULL, help="full size in frames (2.5 M)")
     parser.add_argument("--generate", type=int, default=30_000, help="LGB frames per process")
     parser.add_argument(
-        "--numba-max", type=int, default=300_000, help="largest database the compiled LGB runs on (300,000)"
+        "--numba-max", type=int, default=3_000_000, help="largest database the compiled LGB runs on (3 M)"
     )
+    parser.add_argument("--ik-workers", type=int, default=2, help="processes of the IK (2)")
     parser.add_argument("--one", type=int, default=None, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.one is not None:
-        print(json.dumps(one(args.one, args.generate, args.numba_max)))
+        print(json.dumps(one(args.one, args.generate, args.numba_max, args.ik_workers)))
         return 0
     env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")
     rows = []
     print(
         f"{'fraction':>8} {'frames':>10} {'states':>10} "
         + " ".join(f"{p + ' s':>12}" for p in PHASES)
-        + f" {'peak MB':>8}  growth b per phase"
+        + f" {'peak MB':>8} {'ik MB':>7}  growth b per phase",
+        flush=True,
     )
     for fraction in (float(f) for f in args.fractions.split(",")):
         n = max(1, int(round(fraction * args.full)))
@@ -143,6 +153,8 @@ def main(argv: list[str] | None = None) -> int:
                 str(args.generate),
                 "--numba-max",
                 str(args.numba_max),
+                "--ik-workers",
+                str(args.ik_workers),
             ],
             capture_output=True,
             text=True,
@@ -166,12 +178,13 @@ def main(argv: list[str] | None = None) -> int:
         print(
             f"{fraction:>8.1%} {row['n_frames']:>10,} {row['states']:>10,} "
             + " ".join(f"{_fmt(row['times'][p]):>12}" for p in PHASES)
-            + f" {row['peak_mb']:>8,.0f}  {growth}",
+            + f" {row['peak_mb']:>8,.0f} {row['ik_mb']:>7,.0f}  {growth}",
             flush=True,
         )
     print(
         f"(LGB generation: {args.generate:,} frames for each of the 4 processes; CPU seconds, "
-        "one core; IK: every frame of the database)"
+        f"one core; IK: every frame of the database, wall seconds over {args.ik_workers} processes; "
+        f"load average at the end {os.getloadavg()[0]:.1f})"
     )
     return 0
 

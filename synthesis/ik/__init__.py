@@ -46,6 +46,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from synthesis.chains import BodyModel, body_model, standing_frame
+from synthesis.ik.batch import reconstruct_many
 from synthesis.ik.solver import (
     BACKENDS,
     TARGET_ROLES,
@@ -74,6 +75,7 @@ __all__ = [
     "chain_solvers",
     "deviations_of",
     "reconstruct",
+    "reconstruct_many",
     "reconstruction_report",
     "solve_ik",
     "solve_in_pelvis_frame",
