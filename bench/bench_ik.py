@@ -21,7 +21,13 @@ Data: the shared Bandai set (20 files, 30 fps, cm) when ``../shared`` exists bes
 project; always the demo actor at 200 fps (``synthesis.demo_actor``), or a procedural
 stand-in if that module is absent.
 
-Run: ``.venv/bin/python bench/bench_ik.py [--baseline-frames 40]``. Exits 0.
+Last, IK inside re-sampling: per Bandai file (``--resample-files``, 4), the per-frame CPU time
+of the same solve (:func:`synthesis.resample.solve_ik_like`) on the capture's own
+trajectories (what ``reconstruct`` solves) and on trajectories the LGB re-sampled from that
+file (what ``resample`` solves), with the number of batched solves of each (the repair
+pass adds one per frame of its longest run). Target: re-sampled within 1.5x of the capture.
+
+Run: ``.venv/bin/python bench/bench_ik.py [--baseline-frames 40] [--resample-only]``. Exits 0.
 """
 
 from __future__ import annotations
@@ -281,6 +287,50 @@ def _warm_up() -> None:
     ik.reconstruct(Motion(skeleton=clip.skeleton, frame_time=clip.frame_time, values=clip.values[:60]))
 
 
+def bench_resample(files: list) -> None:
+    """Per-frame IK time on a capture's trajectories and on trajectories re-sampled from it."""
+    from synthesis.ik import sweep
+    from synthesis.mapping import detect_chain_map
+    from synthesis.resample import emotion_trajectories, resample_trajectories, solve_ik_like
+    from synthesis.trajectories import extract_trajectories
+
+    solves = [0]
+    solve_frames = sweep._solve_frames
+
+    def counted(*args, **kwargs):  # counts the batched solves, the repair's cost
+        solves[0] += 1
+        return solve_frames(*args, **kwargs)
+
+    print("\nIK inside resample: per-frame CPU time on the capture vs on LGB output of it (same length)")
+    print(
+        f"  {'file':<34} {'frames':>6} {'capture ms/fr':>13} {'solves':>6}"
+        f" {'resampled ms/fr':>15} {'solves':>6} {'ratio':>6}"
+    )
+    ratios = []
+    sweep._solve_frames = counted
+    try:
+        for path in files:
+            motion = read_bvh(path)
+            chain_map = detect_chain_map(motion.skeleton)
+            own = extract_trajectories(motion, chain_map)
+            inputs = emotion_trajectories([motion], chain_maps=[chain_map])
+            new = resample_trajectories(inputs, motion.n_frames, rng=1).trajectories
+            row = []
+            for trajectories in (own, new):
+                solves[0] = 0
+                start = time.process_time()
+                solve_ik_like(trajectories, motion, chain_map)
+                row += [(time.process_time() - start) / motion.n_frames * 1e3, solves[0]]
+            ratios.append(row[2] / row[0])
+            print(
+                f"  {path.name:<34} {motion.n_frames:>6} {row[0]:>13.3f} {row[1]:>6} {row[2]:>15.3f}"
+                f" {row[3]:>6} {ratios[-1]:>5.2f}x"
+            )
+    finally:
+        sweep._solve_frames = solve_frames
+    print(f"  median ratio {np.median(ratios):.2f}x (target <= 1.5x); load average {os.getloadavg()[0]:.1f}")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument(
@@ -290,9 +340,17 @@ def main(argv: list[str] | None = None) -> int:
         metavar="N",
         help="frames the scipy baseline solves (default: 40)",
     )
+    parser.add_argument("--resample-files", type=int, default=4, help="Bandai files of the resample line")
+    parser.add_argument("--resample-only", action="store_true", help="only the IK inside resample line")
     args = parser.parse_args(argv)
     with threadpool_limits(limits=1):
         _warm_up()
+        chosen = sorted(BANDAI.glob("*.bvh"))[:: max(1, 20 // max(args.resample_files, 1))][
+            : args.resample_files
+        ]
+        if args.resample_only:
+            bench_resample(chosen)
+            return 0
         if BANDAI.is_dir():
             files = sorted(BANDAI.glob("*.bvh"))
             motions = [(p.name, read_bvh(p)) for p in files]
@@ -305,6 +363,8 @@ def main(argv: list[str] | None = None) -> int:
         demo = _demo_motions()
         bench_ours("demo actor (200 fps)", demo)
         bench_baseline(demo[0][0], demo[0][1], args.baseline_frames)
+        if chosen:
+            bench_resample(chosen)
     return 0
 
 

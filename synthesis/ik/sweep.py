@@ -225,7 +225,11 @@ def _repair(state: _State, threshold: float, *, max_iter: int) -> None:
     warm-starts the next one. The missed frames form runs of consecutive frames: the
     k-th frame of every run is solved in one batch, so a file costs as many batched
     solves as its longest run, not one per frame. A new solution is kept only where it
-    lowers the error.
+    lowers the error, and a run stops at its first frame where it does not: the frames
+    after it would start from a posture the warm start could not improve either. Targets
+    no posture reaches (re-sampled trajectories whose effectors drift apart) miss on
+    every frame; without the stop the whole clip was one run, solved one frame at a time
+    (``bench/bench_ik.py`` prints the per-frame time of both).
     """
     for c, chain in enumerate(state.solvers):
         names = [t for names in chain.targets for t in names]
@@ -238,15 +242,22 @@ def _repair(state: _State, threshold: float, *, max_iter: int) -> None:
         run_start = np.concatenate([[True], np.diff(bad) > 1])
         first = np.maximum.accumulate(np.where(run_start, np.arange(bad.size), 0))
         rank = np.arange(bad.size) - first
+        run = np.cumsum(run_start) - 1
+        stopped = np.zeros(int(run[-1]) + 1, dtype=bool)
         later = tuple(range(c, len(state.solvers)) if c == 0 else (c,))
         for k in range(int(rank.max()) + 1):
-            frames = bad[rank == k]
+            chosen = (rank == k) & ~stopped[run]
+            if not chosen.any():
+                break
+            frames = bad[chosen]
             saved_local = state.local[frames].copy()
             saved_theta = [th[frames].copy() for th in state.theta]
             saved_errors = {t: e[frames].copy() for t, e in state.errors.items()}
             _solve_frames(state, frames, cold=False, max_iter=max_iter, chains=later)
-            worse = np.max([state.errors[t][frames] for t in names], axis=0) >= worst[frames]
+            now = np.max([state.errors[t][frames] for t in names], axis=0)
+            worse = now >= worst[frames]
             back = frames[worse]
+            stopped[run[chosen][worse | (now > threshold)]] = True
             state.local[back] = saved_local[worse]
             for th, old in zip(state.theta, saved_theta, strict=True):
                 th[back] = old[worse]
