@@ -18,7 +18,9 @@ closed by transitions, section 5.3), then it times, in CPU seconds of one core:
   frames);
 * ``ik``: :func:`synthesis.ik.reconstruct_many` of every clip of the database (compiled)
   over ``--ik-workers`` processes (2), in **wall** seconds (the other phases are CPU
-  seconds of this process).
+  seconds of this process; ``ik cpu`` adds the CPU seconds of the workers);
+  ``--ik-share 0.1`` solves every tenth clip only and scales the time to all frames (IK
+  grows linearly, ``b`` = 1.04, clip by clip).
 
 Each size runs in its own process, so ``peak MB`` is that size's peak resident memory
 (``ik MB`` the largest of the IK workers'). The
@@ -49,7 +51,7 @@ sys.path.insert(0, str(ROOT))
 
 FULL = 2_500_000
 ACTIONS = ("walk", "wave", "bow", "pick")
-PHASES = ("demo", "fit", "gen tree", "gen numba", "ik")
+PHASES = ("demo", "fit", "gen tree", "gen numba", "ik", "ik cpu")
 
 
 def _database(n_frames: int):
@@ -65,7 +67,12 @@ def _database(n_frames: int):
     return motions, total
 
 
-def one(n_frames: int, n_generate: int, numba_max: int, ik_workers: int) -> dict:
+def _cpu_with_children() -> float:
+    own, children = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
+
+
+def one(n_frames: int, n_generate: int, numba_max: int, ik_workers: int, ik_share: float = 1.0) -> dict:
     """Time every phase for a database of about ``n_frames`` frames."""
     from synthesis import ik
     from synthesis.lgb import lgb_fit, lgb_generate
@@ -104,10 +111,14 @@ def one(n_frames: int, n_generate: int, numba_max: int, ik_workers: int) -> dict
             )
         times[label] = time.process_time() - start
     del models
-    start = time.perf_counter()
-    for _ in ik.reconstruct_many(motions, workers=ik_workers):
+    step = max(1, round(1 / ik_share))
+    solved = motions[::step]
+    scale = total / sum(m.n_frames for m in solved)
+    start, cpu = time.perf_counter(), _cpu_with_children()
+    for _ in ik.reconstruct_many(solved, workers=ik_workers):
         pass  # the reconstructions are dropped as they come: the database is not held twice
-    times["ik"] = time.perf_counter() - start
+    times["ik"] = (time.perf_counter() - start) * scale
+    times["ik cpu"] = (_cpu_with_children() - cpu) * scale  # the workers', once they have exited
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # kB -> MB (Linux)
     ik_peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
     return {"n_frames": total, "states": n_states, "times": times, "peak_mb": peak, "ik_mb": ik_peak}
@@ -128,10 +139,13 @@ def main(argv: list[str] | None = None) -> int:
         "--numba-max", type=int, default=3_000_000, help="largest database the compiled LGB runs on (3 M)"
     )
     parser.add_argument("--ik-workers", type=int, default=2, help="processes of the IK (2)")
+    parser.add_argument(
+        "--ik-share", type=float, default=1.0, help="share of the clips the IK solves, time scaled (1)"
+    )
     parser.add_argument("--one", type=int, default=None, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.one is not None:
-        print(json.dumps(one(args.one, args.generate, args.numba_max, args.ik_workers)))
+        print(json.dumps(one(args.one, args.generate, args.numba_max, args.ik_workers, args.ik_share)))
         return 0
     env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")
     rows = []
@@ -155,6 +169,8 @@ def main(argv: list[str] | None = None) -> int:
                 str(args.numba_max),
                 "--ik-workers",
                 str(args.ik_workers),
+                "--ik-share",
+                str(args.ik_share),
             ],
             capture_output=True,
             text=True,
@@ -183,7 +199,9 @@ def main(argv: list[str] | None = None) -> int:
         )
     print(
         f"(LGB generation: {args.generate:,} frames for each of the 4 processes; CPU seconds, "
-        f"one core; IK: every frame of the database, wall seconds over {args.ik_workers} processes; "
+        f"one core; IK: every frame of the database, wall seconds over {args.ik_workers} processes"
+        + (f" (scaled from {args.ik_share:.0%} of the clips)" if args.ik_share < 1 else "")
+        + "; "
         f"load average at the end {os.getloadavg()[0]:.1f})"
     )
     return 0
