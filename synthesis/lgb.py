@@ -76,6 +76,10 @@ NeighbourSearch = Literal["cached", "kdtree", "brute"]
 N_CANDIDATES = 256  # least K of the candidate cache for p = 1 (default: the larger of this and 3 k_max)
 CACHE_BYTES = 200 * 2**20  # cap of the cache, S x K x 8 bytes
 MEMO_BYTES = 64 * 2**20  # cap of the memo of revisited states in one generation
+# Below this many states the compiled loop's grid is one cell, a scan of every state: that
+# was 10 to 20 % faster on bench_lgb.py's 1,000 and 8,400 states, the grid 2 to 4 times
+# faster from 27,000 (bench_growth.py); both give the same neighbours.
+GRID_MIN_STATES = 20_000
 
 
 @dataclass(frozen=True, eq=False)
@@ -496,7 +500,7 @@ def _generate_compiled(
     n_candidates = min(max(N_CANDIDATES, 3 * model.k_max) * (4 if order > 1 else 1), model.n_states)
     memo_size = min(n_frames, MEMO_BYTES // (24 * model.k_max + 8 * model.states.shape[1] + 64))
     states = np.ascontiguousarray(model.states)
-    grid = state_grid(states, model.radius)
+    grid = state_grid(states, model.radius if model.n_states >= GRID_MIN_STATES else np.finfo(np.float64).max)
     margin = 1e-9 * (float(np.abs(grid["projected"]).max()) + 1.0)
     grid_args = tuple(grid[name] for name in ("axes", "origin")) + (float(grid["side"][0]),)
     grid_args += tuple(grid[name] for name in ("shape", "start", "rows")) + (margin,)

@@ -12,11 +12,12 @@ following the drawn neighbour, and computes the distances from the generated sta
 to a prefix of the anchor's candidate list, the ``K`` observed states nearest to the
 anchor, sorted; the triangle inequality certifies the neighbourhood found in the prefix
 (see :mod:`synthesis.lgb`). Here the lists are built lazily, the first time a state is an
-anchor, by one pass over all observed states (the numpy path builds all of them in
-``lgb_fit`` with a batched kd-tree query, which costs as much as the whole compiled
-generation); a search the list cannot certify scans all states (the *fallbacks*). The
-numpy path's memo of revisited states is not needed: a compiled search costs about what
-the memo lookup did.
+anchor, by an exact search of a grid of the states (:mod:`synthesis.lgb_grid`; one cell,
+a scan of every state, for small models), into a pool of lists that grows as anchors
+come (the numpy path builds all of them in ``lgb_fit`` with a batched kd-tree query,
+which costs as much as the whole compiled generation); a search the list cannot certify
+asks the grid too (the *fallbacks*). Revisited states reuse their neighbourhood, weights
+and cells from a memo, as in the numpy path.
 
 This module imports numba; :mod:`synthesis.lgb` imports it only when the compiled path
 runs, so importing the library or the CLI does not load the compiler.

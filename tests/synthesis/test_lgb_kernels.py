@@ -96,3 +96,23 @@ def test_unknown_backend_is_rejected():
     model = lgb_fit(np.random.default_rng(0).normal(size=(100, 2)))
     with pytest.raises(ValueError, match="`backend`"):
         lgb_generate(model, 10, rng=0, backend="cuda")
+
+
+@pytest.mark.parametrize(("dims", "order"), [(3, 3), (9, 1)])
+def test_compiled_through_the_grid_equals_numpy(dims, order, seed, monkeypatch):
+    # small models scan every state; force the grid of large ones on closed trajectories
+    import synthesis.lgb
+
+    monkeypatch.setattr(synthesis.lgb, "GRID_MIN_STATES", 0)
+    rng = np.random.default_rng(dims)
+    t = np.arange(800) / 200.0
+    sequences = []
+    for _ in range(3):
+        freq, phase = rng.uniform(0.3, 2.0, (3, dims)), rng.uniform(0, 2 * np.pi, (3, dims))
+        sequences.append(10 * np.sin(2 * np.pi * freq * t[:, None, None] + phase).sum(1))
+    closed = close_trajectories(sequences, transition_frames=transition_frames(200.0))
+    model = lgb_fit(closed.frames, list(closed.paths), order=order, n_candidates=0)
+    compiled, reference = _both(model, 3000, seed)
+    _assert_same(compiled, reference)
+    noise = lgb_fit(rng.normal(size=(1500, dims)), order=order, k_min=20, k_max=40, n_candidates=0)
+    _assert_same(*_both(noise, 1500, seed))
