@@ -82,6 +82,17 @@ services:
       timeout: 10s
       retries: 3
 
+  # The one scheduler of periodic work (re-sending what waited for the broker). Workers run
+  # without --beat; a lease in the database keeps a second scheduler from running the work
+  # twice, so scaling this (or a worker started with --beat) is harmless, merely useless.
+  beat:
+    build: .
+    environment: *app-env
+    command: celery -A webapp beat --loglevel=INFO
+    depends_on:
+      migrate: {condition: service_completed_successfully}
+      redis: {condition: service_healthy}
+
 volumes:
   pgdata:
   redisdata:

@@ -3,9 +3,13 @@
 A task is sent once the transaction commits. If the broker is down at that moment (Redis
 restarting, say), the participant or experimenter whose request triggered the work must not
 see an error: the work's row stays ``queued`` in the database, which is the source of truth,
-its ``dispatched_at`` stays empty, and :func:`requeue_pending` sends it again: every worker
-runs it when it starts and then every 30 seconds, and ``python manage.py requeue_pending``
-runs it by hand. Only work the broker never took is sent again, so a long queue is not
+its ``dispatched_at`` stays empty, and :func:`requeue_pending` sends it again: the first
+worker to start runs it, then the periodic task :data:`REQUEUE` every
+``KINOPSIS_REQUEUE_EVERY_S`` seconds (celery beat sends it; a lease in the database makes it
+run once per period however many schedulers or workers there are, see
+``studies.services.leases``), and ``python manage.py requeue_pending`` runs it by hand.
+Embedded (eager, no broker) a task runs in-process when it is sent, so nothing waits for a
+broker and nothing needs sending again. Only work the broker never took is sent again, so a long queue is not
 duplicated; tasks are idempotent, so a rare duplicate is harmless.
 """
 
@@ -28,6 +32,7 @@ __all__ = [
     "RENDER_CLIP",
     "RESAMPLE",
     "COMPUTE_POWER",
+    "REQUEUE",
     "OUTBOX",
     "TIME_LIMIT_S",
     "task_named",
@@ -47,6 +52,7 @@ BUILD_REPORT = "kinopsis.reports.build"
 RENDER_CLIP = "kinopsis.synthesis.render_clip"
 RESAMPLE = "kinopsis.synthesis.resample"
 COMPUTE_POWER = "kinopsis.analysis.power"
+REQUEUE = "kinopsis.dispatch.requeue_pending"  # periodic: see webapp.settings CELERY_BEAT_SCHEDULE
 
 # Hard time limits (seconds): a task running longer is killed, so a row still "running"
 # after its limit has lost its worker (see :func:`abandoned`).

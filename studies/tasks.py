@@ -15,11 +15,13 @@ import logging
 from celery import Task, shared_task
 from celery.exceptions import Retry
 from celery.signals import worker_ready
+from django.conf import settings
 from django.db import DatabaseError, InterfaceError, OperationalError
 
 from studies import dispatch
 from studies.dispatch import requeue_pending
 from studies.models import Report, ResampleRun, StimulusJob, Study
+from studies.services.leases import lease_take
 from studies.services.paper_studies import resample_run_finish
 from studies.services.power import study_power_compute, study_power_fail
 from studies.services.reports import report_build, report_fail
@@ -139,26 +141,30 @@ def resample(run_id: int) -> str:
     return output
 
 
-REQUEUE_EVERY_S = 30.0
-
-
-def _requeue() -> None:
-    try:
-        counts = requeue_pending()
-    except Exception:  # a database hiccup must not stop the worker's timer
-        logger.exception("requeue_pending failed")
-        return
+def _requeue_in_lease() -> dict[str, int] | None:
+    """Send the work the broker never took, if this period's lease is ours (else None)."""
+    if not lease_take(name=dispatch.REQUEUE, period_s=settings.KINOPSIS_REQUEUE_EVERY_S):
+        return None
+    counts = requeue_pending()
     if any(counts.values()):
         logger.info("requeued pending work: %s", counts)
+    return counts
+
+
+@shared_task(name=dispatch.REQUEUE, ignore_result=True, soft_time_limit=60, time_limit=90)
+def requeue() -> dict[str, int] | None:
+    """Periodic (celery beat, ``CELERY_BEAT_SCHEDULE``): once per period across every worker."""
+    return _requeue_in_lease()
 
 
 @worker_ready.connect
-def _requeue_periodically(sender=None, **_kwargs) -> None:
-    """Send what waited while the broker was down (see studies.dispatch), now and every 30 s."""
-    _requeue()
-    timer = getattr(sender, "timer", None)
-    if timer is not None:
-        timer.call_repeatedly(REQUEUE_EVERY_S, _requeue)
+def _requeue_at_start(sender=None, **_kwargs) -> None:
+    """Send what waited while the broker was down as soon as a worker is up (under the same
+    lease, so a fleet starting together sends it once); beat sends the later periods."""
+    try:
+        _requeue_in_lease()
+    except Exception:  # a database hiccup must not stop the worker from starting
+        logger.exception("requeue_pending failed")
 
 
 @shared_task(

@@ -49,7 +49,10 @@ def _service_problems() -> list[str]:
         import psycopg
 
         try:
-            psycopg.connect(db_url.replace("/kinopsis", "/postgres"), connect_timeout=5).close()
+            # The server's maintenance database: the named one may not exist before the tests.
+            parts = urlsplit(db_url)
+            maintenance = urlunsplit((parts.scheme, parts.netloc, "/postgres", "", ""))
+            psycopg.connect(maintenance, connect_timeout=5).close()
         except psycopg.Error as exc:
             problems.append(f"PostgreSQL unreachable at {db_url}: {exc}")
     if not broker.startswith("redis://"):

@@ -20,7 +20,15 @@ from __future__ import annotations
 from studies.models.common import DEFAULT_EMOTIONS, WorkStatus, default_emotions, new_secret, new_token
 from studies.models.design import RESAMPLE_SLOTS, Clip, Group, Study
 from studies.models.participation import ConsentVersion, Participant, Response, Trial
-from studies.models.work import Candidate, MotionDatabase, MotionRecord, Report, ResampleRun, StimulusJob
+from studies.models.work import (
+    Candidate,
+    MotionDatabase,
+    MotionRecord,
+    PeriodicLease,
+    Report,
+    ResampleRun,
+    StimulusJob,
+)
 from studies.models.recruitment import BonusPayment, LandingVisit, PlatformSubmission
 # isort: on
 
@@ -44,6 +52,7 @@ __all__ = [
     "ResampleRun",
     "Candidate",
     "StimulusJob",
+    "PeriodicLease",
     "PlatformSubmission",
     "BonusPayment",
     "LandingVisit",

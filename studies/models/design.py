@@ -241,6 +241,12 @@ class Group(models.Model):
     description = models.TextField(blank=True)
     is_open = models.BooleanField(default=True, help_text="Closed groups take no new participants.")
     order = models.PositiveSmallIntegerField(default=0)
+    # Slots held (active plus completed participants), real and pilot apart. Kept by database
+    # triggers on the participant table (migration 0013), so every write that changes a
+    # participant's status, group or pilot flag, whoever makes it, moves them in the same
+    # transaction; enrolment locks only the chosen group's row (studies.services.enrolment).
+    occupied = models.PositiveIntegerField(default=0, editable=False)
+    pilot_occupied = models.PositiveIntegerField(default=0, editable=False)
 
     class Meta:
         ordering = ["study", "order", "id"]

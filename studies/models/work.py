@@ -13,7 +13,15 @@ from studies.models.common import WorkStatus
 from studies.models.design import Clip, Study
 from synthesis.expressiveness import MIN_ENERGY_RATIO
 
-__all__ = ["Report", "MotionDatabase", "MotionRecord", "ResampleRun", "Candidate", "StimulusJob"]
+__all__ = [
+    "Report",
+    "MotionDatabase",
+    "MotionRecord",
+    "ResampleRun",
+    "Candidate",
+    "StimulusJob",
+    "PeriodicLease",
+]
 
 
 class Report(models.Model):
@@ -161,3 +169,20 @@ class StimulusJob(models.Model):
 
     def __str__(self) -> str:
         return f"job for {self.clip}"
+
+
+class PeriodicLease(models.Model):
+    """Who ran a kind of periodic work last, and when it is next due (one row per kind).
+
+    Celery beat sends the periodic tasks; the task first takes the lease of its period
+    (:func:`studies.services.leases.lease_take`), so two schedulers, or a worker started with
+    ``--beat`` beside the beat service, still run the work once per period.
+    """
+
+    name = models.CharField(max_length=100, unique=True)
+    due_at = models.DateTimeField(help_text="The work runs again once this time has passed.")
+    last_run_at = models.DateTimeField(null=True, blank=True)
+    runs = models.PositiveBigIntegerField(default=0)
+
+    def __str__(self) -> str:
+        return self.name

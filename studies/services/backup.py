@@ -33,12 +33,15 @@ from django.db import connection, transaction
 from django.db.migrations.recorder import MigrationRecorder
 from django.utils import timezone
 
+from studies.services.slots import groups_recount
+
 FORMAT = "kinopsis-backup/1"
 DATABASE_FILE = "database.xml"
 MANIFEST_FILE = "manifest.json"
 MEDIA_DIR = "media"
-# Rebuilt by ``migrate`` (content types, permissions) or worthless after a move (sessions).
-EXCLUDED_MODELS = ["contenttypes", "auth.permission", "sessions"]
+# Rebuilt by ``migrate`` (content types, permissions) or worthless after a move (sessions,
+# the periodic work's leases: the new installation's scheduler takes its own).
+EXCLUDED_MODELS = ["contenttypes", "auth.permission", "sessions", "studies.periodiclease"]
 # Apps whose rows say whether a database already holds a Kinopsis installation.
 DATA_APPS = ("studies",)
 
@@ -153,7 +156,7 @@ def _check_media(directory: Path, manifest: dict) -> None:
 def _check_database(manifest: dict) -> None:
     for app in DATA_APPS:
         for model in apps.get_app_config(app).get_models():
-            if model.objects.exists():
+            if model._meta.label_lower not in EXCLUDED_MODELS and model.objects.exists():
                 raise BackupError(
                     f"the database already holds {model._meta.verbose_name_plural}: restore into an empty, "
                     "migrated database"
@@ -187,6 +190,9 @@ def backup_restore(*, directory: Path) -> BackupSummary:
 
     with transaction.atomic():
         call_command("loaddata", str(directory / DATABASE_FILE), verbosity=0)
+        # The groups arrive with their counters, then each participant's insert trigger adds
+        # its slot again: count them from the participants once everything is in.
+        groups_recount()
     copied = 0
     for entry in manifest["files"]:
         target = root / entry["path"]

@@ -10,17 +10,16 @@ from urllib.parse import urlsplit
 import numpy as np
 from django.conf import settings
 from django.db import IntegrityError, transaction
-from django.db.models import Count, Exists, OuterRef, Q, Subquery
-from django.db.models.functions import Coalesce
+from django.db.models import Case, Count, Q, Value, When
 from django.utils import timezone
 
-from studies.assignment import choose_group
 from studies.codes import completion_code
-from studies.models import Clip, ConsentVersion, Participant, Response, Study, Trial
+from studies.models import ConsentVersion, Participant, Response, Study, Trial
 from studies.pseudonyms import pseudonym
 from studies.quality import participant_is_too_fast
 from studies.schedule import trial_plan
 from studies.services import ServiceError
+from studies.services.slots import FULL, address_lock, open_occupancy, slot_claim
 from studies.services.studies import participant_complete
 
 NOT_LIVE = "This study is not accepting participants."
@@ -41,7 +40,6 @@ __all__ = [
     "hash_ip",
 ]
 
-OCCUPYING = (Participant.Status.ACTIVE, Participant.Status.COMPLETED)
 ACTIVITY_RESOLUTION = timedelta(seconds=30)
 
 
@@ -107,10 +105,18 @@ def _check_admission(study: Study, platform_ids: PlatformIds, *, pilot: bool = F
     """Return the returning participant, or None for a newcomer who may enrol; refuse otherwise."""
     lookup = platform_ids.lookup()
     if lookup is not None:
-        existing = Participant.objects.filter(lookup, study=study).first()
-        if existing is not None:
-            return existing
-        if Participant.objects.filter(lookup, study__in=study.exclusive_with.all()).exists():
+        # One statement for both questions (this study's own record first, then the studies
+        # it excludes): it runs on every enrolment and every landing.
+        here = Case(When(study=study, then=Value(0)), default=Value(1))
+        known = (
+            Participant.objects.filter(lookup)
+            .filter(Q(study=study) | Q(study__in=study.exclusive_with.all()))
+            .order_by(here, "pk")
+            .first()
+        )
+        if known is not None and known.study_id == study.pk:
+            return known
+        if known is not None:
             raise ServiceError(
                 "You have already taken part in a related study, so you cannot take this one. "
                 "Thank you for your interest.",
@@ -147,28 +153,6 @@ def turk_submit_allowed(url: str) -> bool:
     }
 
 
-def _open_slots(study: Study, *, pilot: bool = False) -> tuple[list, dict[int, int]]:
-    # Two correlated counts, not one join of participants x clips: that join grows with the
-    # product and runs under the study's lock on every enrolment. Pilots are balanced among
-    # themselves and never take (nor are refused for want of) a real participant's slot.
-    occupied = (
-        Participant.objects.filter(group=OuterRef("pk"), status__in=OCCUPYING, is_pilot=pilot)
-        .order_by()
-        .values("group")
-        .annotate(n=Count("pk"))
-        .values("n")
-    )
-    has_clips = Clip.objects.filter(group=OuterRef("pk"))
-    groups = list(
-        study.groups.filter(is_open=True).annotate(
-            occupied=Coalesce(Subquery(occupied), 0), has_clips=Exists(has_clips)
-        )
-    )
-    limit = float("inf") if pilot else study.target_per_group
-    occupancy = {g.pk: g.occupied for g in groups if g.has_clips and g.occupied < limit}
-    return groups, occupancy
-
-
 def participant_admission(
     *, study: Study, platform_ids: PlatformIds, pilot: bool = False
 ) -> Participant | None:
@@ -180,13 +164,12 @@ def participant_admission(
     existing = _check_admission(study, platform_ids, pilot=pilot)
     if existing is None:
         cutoff = timezone.now() - study.abandon_after
-        groups, occupancy = _open_slots(study, pilot=pilot or study.pilot_mode)
-        if not occupancy:
+        if not open_occupancy(study, pilot=pilot or study.pilot_mode):
             idle = Participant.objects.filter(
                 study=study, status=Participant.Status.ACTIVE, last_activity_at__lt=cutoff
             ).exists()
             if not idle:
-                raise ServiceError("This study is full. Thank you for your interest.", code="full")
+                raise ServiceError(FULL, code="full")
     return existing
 
 
@@ -216,12 +199,17 @@ def participant_enrol(
 ) -> tuple[Participant, bool]:
     """Enrol a participant in the emptiest open group, or resume the returning one.
 
-    Returns ``(participant, created)``. The study row is locked for the enrolment so
-    concurrent enrolments are counted one after the other and stay balanced. ``visitor``
+    Returns ``(participant, created)``. Only the chosen group's row is locked (see
+    :mod:`studies.services.slots`), so enrolments into a study proceed in parallel and stay
+    exactly balanced; enrolments from one address wait for each other only when a
+    per-address limit applies. ``visitor``
     (or its fields as keywords: ``user_agent``, ``ip_hash``, ``max_per_ip``, ...) carries
     what the request says about the visitor.
     """
     visitor = visitor or Visitor(**visitor_fields)
+    # Its own statement, before the enrolment's transaction: idle participants free their
+    # slot now (the triggers move the counters), and the enrolment holds no lock meanwhile.
+    participants_mark_abandoned(study=study)
     try:
         return _enrol_locked(
             study=study,
@@ -233,8 +221,8 @@ def participant_enrol(
             rng=rng,
         )
     except IntegrityError:
-        # The unique (study, worker) constraint: only reachable by a writer that skipped the
-        # study lock (the lock serialises enrolments on both engines). The stored one wins.
+        # The unique (study, worker) constraint: the same worker enrolling twice at once. The
+        # loser's transaction, with the slot its insert took, is rolled back; the stored one wins.
         lookup = platform_ids.lookup()
         existing = Participant.objects.filter(lookup, study=study).first() if lookup is not None else None
         if existing is None:
@@ -290,32 +278,29 @@ def _enrol_locked(
     rng: np.random.Generator | None,
 ) -> tuple[Participant, bool]:
     rng = rng if rng is not None else np.random.default_rng()
-    study = Study.objects.select_for_update().get(pk=study.pk)
     existing = _check_admission(study, platform_ids, pilot=visitor.pilot)
     if existing is not None:
         return _resume(existing), False
     gender = _check_answers(study, consent=consent, age=age, gender=gender, visitor=visitor)
     if visitor.max_per_ip and visitor.ip_hash:
+        address_lock(study, visitor.ip_hash)
         if Participant.objects.filter(study=study, ip_hash=visitor.ip_hash).count() >= visitor.max_per_ip:
             raise ServiceError("Too many enrolments from this address.", code="rate_limited")
     if visitor.max_per_subnet and visitor.subnet_hash:
+        address_lock(study, visitor.subnet_hash)
         same_subnet = Participant.objects.filter(study=study, subnet_hash=visitor.subnet_hash).count()
         if same_subnet >= visitor.max_per_subnet:
             raise ServiceError("Too many enrolments from this network.", code="rate_limited")
 
     pilot = visitor.pilot or study.pilot_mode
-    participants_mark_abandoned(study=study)
-    groups, occupancy = _open_slots(study, pilot=pilot)
-    if not occupancy:
-        raise ServiceError("This study is full. Thank you for your interest.", code="full")
-    chosen = choose_group(occupancy, rng=rng)
-    group = next(g for g in groups if g.pk == chosen)
+    consent_version = _consent_version(study)  # before the group's lock, which others may wait on
+    group, clip_ids = slot_claim(study=study, pilot=pilot, rng=rng)
     seed = int(rng.integers(2**62))
     participant = Participant(
         study=study,
         group=group,
         consent=True,
-        consent_version=_consent_version(study),
+        consent_version=consent_version,
         age=age,
         gender=gender,
         seed=seed,
@@ -334,7 +319,6 @@ def _enrol_locked(
     identity = platform_ids.worker_id or platform_ids.prolific_pid or participant.token
     participant.pseudonym = pseudonym(secret=study.code_secret, identity=identity)
     participant.save(force_insert=True)
-    clip_ids = sorted(group.clips.values_list("pk", flat=True))
     plan = trial_plan(clip_ids, repetitions=study.repetitions, rng=np.random.default_rng(seed))
     Trial.objects.bulk_create(
         Trial(participant=participant, clip_id=t.clip_id, position=t.position, repetition=t.repetition)

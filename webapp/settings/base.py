@@ -202,6 +202,20 @@ CELERY_TASK_ROUTES = {"kinopsis.synthesis.*": {"queue": "synthesis"}}
 CELERY_BROKER_CONNECTION_RETRY_ON_STARTUP = True
 CELERY_TASK_SERIALIZER = "json"
 CELERY_ACCEPT_CONTENT = ["json"]
+# Periodic work, sent by one scheduler (the compose file's `beat` service: `celery -A webapp
+# beat`), never by each worker. Each task takes its period's lease in the database before it
+# works (studies.services.leases), so a second scheduler cannot make it run twice. A tick
+# that no worker took within its period expires: a worker back from an outage does not
+# replay the ticks it missed.
+KINOPSIS_REQUEUE_EVERY_S = float(os.environ.get("KINOPSIS_REQUEUE_EVERY_S", "30"))
+CELERY_BEAT_SCHEDULE = {
+    "requeue-pending": {
+        "task": "kinopsis.dispatch.requeue_pending",
+        "schedule": KINOPSIS_REQUEUE_EVERY_S,
+        "options": {"expires": KINOPSIS_REQUEUE_EVERY_S},
+    },
+}
+CELERY_BEAT_SCHEDULE_FILENAME = str(VAR_DIR / "celerybeat-schedule")
 
 LOGIN_URL = "/admin/login/"
 
