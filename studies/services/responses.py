@@ -85,7 +85,9 @@ def _submit_locked(*, participant: Participant, trial_id: int, data: object) -> 
     # answer of every participant, so the plan (tens of rows, with answers and clips) is
     # read in one query that gives the trial, its answer and the current trial together.
     row = (
-        Participant.objects.select_for_update()
+        # Only the participant's row: a plain FOR UPDATE would lock the joined study and
+        # group rows too, serialising every answer of a study and deadlocking with enrolment.
+        Participant.objects.select_for_update(of=("self",))
         .filter(pk=participant.pk)
         .values_list("status", "study__status", "group__is_open")
         .first()

@@ -79,8 +79,11 @@ SQLITE_OPTIONS = {
 }
 
 
-def database_from_env() -> dict:
+def database_from_env(*, pool_default: int = 0) -> dict:
     """Return the default database: ``DATABASE_URL`` if set, else embedded SQLite.
+
+    On PostgreSQL, ``KINOPSIS_DB_POOL`` (default ``pool_default``; 0: none) connections per
+    process are pooled.
 
     A ``DATABASE_URL`` naming SQLite (``sqlite:///path``) gets the embedded default's tuning
     too; options the URL gives itself win.
@@ -98,6 +101,19 @@ def database_from_env() -> dict:
         # Persistent connections would keep a WAL reader open per thread for nothing.
         config["CONN_MAX_AGE"] = 0
         config["OPTIONS"] = {**SQLITE_OPTIONS, **config.get("OPTIONS", {})}
+    pool = int(os.environ.get("KINOPSIS_DB_POOL", pool_default))
+    if pool > 0 and config["ENGINE"].endswith("postgresql"):
+        # Django's psycopg pool (at most ``pool`` connections per process). Under ASGI every
+        # request runs its synchronous part in a thread of its own, so a persistent
+        # connection (CONN_MAX_AGE) is never reused and each request would connect anew (a
+        # server process forked and authenticated); the pool hands one request's connection
+        # to the next. With health checks on, Django has the pool check each connection as
+        # it is taken, so a restarted PostgreSQL costs a reconnect, not an error.
+        config.update(CONN_MAX_AGE=0, CONN_HEALTH_CHECKS=True)
+        config["OPTIONS"] = {
+            **config.get("OPTIONS", {}),
+            "pool": {"min_size": 1, "max_size": pool, "timeout": 20},
+        }
     return config
 
 

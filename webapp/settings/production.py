@@ -9,6 +9,8 @@ SECRET_KEY = os.environ.get("DJANGO_SECRET_KEY", "")  # noqa: F405
 if not SECRET_KEY:
     raise ImproperlyConfigured("DJANGO_SECRET_KEY must be set in production (no default).")
 DEBUG = False
+# Pooled connections (see base.database_from_env): ASGI workers reuse no persistent ones.
+DATABASES = {"default": database_from_env(pool_default=8)}  # noqa: F405
 ALLOWED_HOSTS = [h for h in os.environ.get("DJANGO_ALLOWED_HOSTS", "").split(",") if h]  # noqa: F405
 CSRF_TRUSTED_ORIGINS = [
     o
