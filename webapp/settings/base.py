@@ -112,7 +112,9 @@ def database_from_env(*, pool_default: int = 0) -> dict:
         config.update(CONN_MAX_AGE=0, CONN_HEALTH_CHECKS=True)
         config["OPTIONS"] = {
             **config.get("OPTIONS", {}),
-            "pool": {"min_size": 1, "max_size": pool, "timeout": 20},
+            # A request waits for a free connection rather than fail: under a burst the pool
+            # bounds how many queries run at once, and a late answer beats a 500.
+            "pool": {"min_size": 1, "max_size": pool, "timeout": 45},
         }
     return config
 
