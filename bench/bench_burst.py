@@ -29,6 +29,7 @@ import asyncio
 import json
 import os
 import re
+import signal
 import subprocess
 import sys
 import tempfile
@@ -299,8 +300,17 @@ def main() -> int:
     p.add_argument("--arrivals", type=int, default=200, help="participants arriving in the window")
     p.add_argument("--window", type=float, default=6.0, help="seconds over which they arrive")
     p.add_argument("--workers", type=int, default=4, help="gunicorn ASGI workers (the Dockerfile's 4)")
-    p.add_argument("--no-baseline", action="store_true", help="skip the sync-worker baseline run")
+    p.add_argument(
+        "--runs",
+        default="production,baseline",
+        help="which runs, comma-separated: production (ASGI), baseline (4 sync workers)",
+    )
     args = p.parse_args()
+    runs = set(args.runs.split(","))
+    if not runs or not runs <= {"production", "baseline"}:
+        p.error("--runs takes production, baseline or both")
+    # A timeout's SIGTERM unwinds through the finally blocks: gunicorn and the cluster stop.
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
     if args.arrivals < 1 or args.window <= 0:
         p.error("--arrivals must be positive and --window more than 0")
 
@@ -338,18 +348,19 @@ def main() -> int:
             f"{os.cpu_count()} CPUs shared with the load client; load average before: "
             f"{load[0]:.2f} {load[1]:.2f} {load[2]:.2f}; private PostgreSQL on {pg.port}"
         )
-        run_once(
-            args,
-            pg,
-            env,
-            work,
-            title=f"production: gunicorn, {args.workers} uvicorn ASGI workers",
-            slug="burst",
-            asgi=True,
-            workers=args.workers,
-            seed=1,
-        )
-        if not args.no_baseline:
+        if "production" in runs:
+            run_once(
+                args,
+                pg,
+                env,
+                work,
+                title=f"production: gunicorn, {args.workers} uvicorn ASGI workers",
+                slug="burst",
+                asgi=True,
+                workers=args.workers,
+                seed=1,
+            )
+        if "baseline" in runs:
             run_once(
                 args,
                 pg,
