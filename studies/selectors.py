@@ -214,8 +214,30 @@ def study_preview_context(*, study: Study, group: Group, seed: int | None = None
 
 
 def export_codebook(*, study: Study, filename: str = "responses.csv", include_excluded: bool = True) -> dict:
-    """The export's codebook (``datapackage.json`` content) for the CSV named ``filename``."""
-    frame = responses_frame(study=study, include_excluded=include_excluded)
+    """The export's codebook (``datapackage.json`` content) for the CSV named ``filename``.
+
+    The codebook needs of the rows only each column's type and the groups' names, which
+    pandas infers from the kinds of value present: a frame of the rows that first show each
+    (column, kind of value) and each group describes the export as the whole frame would,
+    in the memory of a few rows however many the study holds.
+    """
+    import pandas as pd  # heavy: only the exports and reports need it
+
+    rows = response_rows(study=study, include_excluded=include_excluded)
+    frame = pd.DataFrame(_witness_rows(rows), columns=EXPORT_COLUMNS)
     return export_datapackage(
         frame, name=study.slug, title=study.name, path=filename, labels=list(study.emotion_labels)
     )
+
+
+def _witness_rows(rows: Iterable[dict]) -> list[dict]:
+    """The rows that first show each (column, type of value) pair and each group's name."""
+    seen: set = set()
+    kept = []
+    for row in rows:
+        marks = {(column, type(value)) for column, value in row.items()}
+        marks.add(("group", row.get("group")))
+        if not marks <= seen:
+            seen |= marks
+            kept.append(row)
+    return kept

@@ -118,3 +118,48 @@ def test_the_admin_download_streams_under_wsgi_and_asgi(client, live_study, staf
     # An async iterator: Django would otherwise read a synchronous one whole into memory.
     is_async, asgi_text = async_to_sync(over_asgi)()
     assert is_async and asgi_text == wsgi_text
+
+
+def _answer_every_trial(study, worker: str, **viewing) -> None:
+    from django.utils import timezone
+
+    from studies.models import Response, Trial
+    from studies.services.participants import PlatformIds, participant_enrol
+
+    person, _ = participant_enrol(
+        study=study, platform_ids=PlatformIds(worker_id=worker), consent=True, age=30, gender="female"
+    )
+    for trial in Trial.objects.filter(participant=person).select_related("clip"):
+        Response.objects.create(
+            trial=trial,
+            participant=person,
+            clip=trial.clip,
+            repetition=trial.repetition,
+            position=trial.position,
+            chosen_emotion=trial.clip.intended_emotion,
+            valence=4,
+            arousal=3,
+            response_ms=1500,
+            watched_to_end=True,
+            too_fast=False,
+            served_at=timezone.now(),
+            **viewing,
+        )
+
+
+def test_the_codebook_from_a_few_rows_is_the_codebook_of_the_whole_export(live_study):
+    """export_codebook streams the rows and keeps a few: the descriptor the whole frame gives."""
+    from analysis.codebook import export_datapackage
+    from studies.selectors import export_codebook, responses_frame
+
+    _answer_every_trial(live_study, "CB1")
+    _answer_every_trial(live_study, "CB2", viewport_width=800, device_pixel_ratio=1.5)
+    _answer_every_trial(live_study, "CB3", viewport_width=1024)
+    full = export_datapackage(
+        responses_frame(study=live_study),
+        name=live_study.slug,
+        title=live_study.name,
+        path="responses.csv",
+        labels=list(live_study.emotion_labels),
+    )
+    assert export_codebook(study=live_study) == full
