@@ -24,6 +24,7 @@ import argparse
 import json
 import os
 import resource
+import signal
 import subprocess
 import sys
 import tempfile
@@ -185,6 +186,8 @@ def main() -> int:
         return 0
     if args.rows < 1:
         p.error("--rows must be positive")
+    # A timeout's SIGTERM unwinds through the finally block: the cluster stops.
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
 
     work = Path(tempfile.mkdtemp(prefix="kinopsis-export-"))
     pg = PrivatePostgres(options="-c shared_buffers=128MB")
