@@ -39,6 +39,12 @@ services:
       CELERY_BROKER_URL: redis://redis:6379/0
       # Behind the proxy below: its X-Forwarded-For is the participant's address.
       KINOPSIS_PROXY_HOPS: ${KINOPSIS_PROXY_HOPS:-1}
+      # Media live in the "media" volume, which the proxy sends itself (X-Accel-Redirect), so
+      # no web worker is held by a clip download; or, with deploy/s3.env (see
+      # deploy/s3.env.example: KINOPSIS_MEDIA_BUCKET and boto3's settings), in an S3 bucket
+      # every machine reaches. A value set here would override that file's: none is.
+      KINOPSIS_MEDIA_ACCEL_REDIRECT: ${KINOPSIS_MEDIA_ACCEL_REDIRECT:-/protected-media/}
+    env_file: &s3-env [{path: ./deploy/s3.env, required: false}]
     command: python manage.py migrate --noinput
     restart: "no"
     depends_on:
@@ -50,6 +56,7 @@ services:
   web:
     build: .
     environment: *app-env
+    env_file: *s3-env
     volumes: [media:/data/media]
     depends_on:
       migrate: {condition: service_completed_successfully}
@@ -63,7 +70,8 @@ services:
 
   proxy:
     image: nginx:1.27
-    volumes: ["./deploy/nginx.conf:/etc/nginx/conf.d/default.conf:ro"]
+    # The media volume, read-only, for the internal /protected-media/ location.
+    volumes: ["./deploy/nginx.conf:/etc/nginx/conf.d/default.conf:ro", "media:/data/media:ro"]
     ports: ["8000:8080"]
     depends_on:
       web: {condition: service_healthy}
@@ -71,6 +79,7 @@ services:
   worker:
     build: .
     environment: *app-env
+    env_file: *s3-env
     command: celery -A webapp worker -Q default,synthesis --loglevel=INFO --concurrency=2
     volumes: [media:/data/media]
     depends_on:
@@ -88,6 +97,7 @@ services:
   beat:
     build: .
     environment: *app-env
+    env_file: *s3-env
     command: celery -A webapp beat --loglevel=INFO
     depends_on:
       migrate: {condition: service_completed_successfully}

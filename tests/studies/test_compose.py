@@ -50,3 +50,21 @@ def test_every_app_service_shares_one_configuration(services):
     for name in ("web", "worker"):
         assert services[name]["environment"] == env, name
     assert env["DJANGO_SECRET_KEY"].startswith("${DJANGO_SECRET_KEY:?")
+    assert services["beat"]["environment"] == env
+
+
+def test_media_go_to_a_bucket_from_one_file_or_through_the_proxy(services):
+    # deploy/s3.env, when present, configures S3 media for every app service alike; the
+    # environment must not set the bucket too (compose lets `environment` win over the file).
+    for name in ("migrate", "web", "worker", "beat"):
+        assert services[name]["env_file"] == [{"path": "./deploy/s3.env", "required": False}], name
+        assert not any(k.startswith(("KINOPSIS_MEDIA_BUCKET", "AWS_")) for k in services[name]["environment"])
+    example = (ROOT / "deploy" / "s3.env.example").read_text()
+    assert "KINOPSIS_MEDIA_BUCKET=" in example and "AWS_ENDPOINT_URL_S3=" in example
+    assert "deploy/s3.env" in (ROOT / ".gitignore").read_text().split()  # secrets stay out of git
+    # On the filesystem the proxy sends clips itself: it sees the media volume where its
+    # internal location points, and the app is told to hand transfers to it.
+    assert "media:/data/media:ro" in services["proxy"]["volumes"]
+    conf = (ROOT / "deploy" / "nginx.conf").read_text()
+    assert re.search(r"location /protected-media/ \{\s*internal;\s*alias /data/media/;", conf)
+    assert services["web"]["environment"]["KINOPSIS_MEDIA_ACCEL_REDIRECT"].endswith(":-/protected-media/}")

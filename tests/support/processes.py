@@ -188,8 +188,15 @@ def gunicorn_workers(proc: Proc) -> list[int]:
     return [int(x) for x in out.split()]
 
 
-def start_worker(env: dict, *, log_dir: Path, concurrency: int = 2, name: str = "e2e") -> Proc:
-    """Start ``celery worker`` on both queues and wait until it is ready."""
+def start_worker(
+    env: dict, *, log_dir: Path, concurrency: int = 2, name: str = "e2e", beat: bool = True
+) -> Proc:
+    """Start ``celery worker`` on both queues and wait until it is ready.
+
+    ``beat`` embeds the periodic scheduler (``-B``), as a one-machine deployment may: the
+    re-send of work the broker missed runs every period. Several such workers still run it
+    once per period (each tick takes the period's lease in the database).
+    """
     args = [
         sys.executable,
         "-m",
@@ -209,6 +216,7 @@ def start_worker(env: dict, *, log_dir: Path, concurrency: int = 2, name: str = 
         "--without-mingle",
         "-n",
         f"{name}-{os.getpid()}@%h",
+        *(["-B", "-s", str(log_dir / f"beat-{name}-schedule")] if beat else []),
     ]
     proc = Proc(args, env=env, log_path=log_dir / f"worker-{name}.log")
     wait_for(
