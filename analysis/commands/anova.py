@@ -87,4 +87,3 @@ def run(args: argparse.Namespace) -> int:
     )
     print(json.dumps(result.as_dict(), allow_nan=False))
     return 0
-
