@@ -6,6 +6,8 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 HOST   ?= 127.0.0.1
 PORT   ?= 8000
+# Where the demo keeps its database, media and logs (settings read the same variable).
+VAR    := $(or $(KINOPSIS_VAR_DIR),var)
 
 .PHONY: install demo test lint bench clean
 
@@ -26,9 +28,9 @@ demo: install
 	$(BIN)/python manage.py seed_demo --no-paper --defer-clips --base-url http://$(HOST):$(PORT)
 	@# The server starts now; the demo study's 10 clips render in the background (it goes live
 	@# when they are done, a minute or two), then the paper's two studies are built.
-	@echo "rendering the demo study, then building the paper's two studies, in the background (log: var/paper-studies.log)"
+	@echo "rendering the demo study, then building the paper's two studies, in the background (log: $(VAR)/paper-studies.log)"
 	@nohup sh -c '$(BIN)/python manage.py seed_demo --no-paper --base-url http://$(HOST):$(PORT) && \
-		$(BIN)/python manage.py seed_demo --paper-only --base-url http://$(HOST):$(PORT)' > var/paper-studies.log 2>&1 &
+		$(BIN)/python manage.py seed_demo --paper-only --base-url http://$(HOST):$(PORT)' > $(VAR)/paper-studies.log 2>&1 &
 	$(BIN)/python manage.py runserver --noreload $(HOST):$(PORT)
 
 # Test files run in parallel, one process per core (at most 4: each e2e file starts servers,

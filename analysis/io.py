@@ -14,6 +14,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from analysis.schema import RATING_RANGE, REQUIRED_COLUMNS
+
 __all__ = [
     "NA_VALUES",
     "RATING_RANGE",
@@ -21,32 +23,6 @@ __all__ = [
     "load_responses",
     "read_csv_text_factors",
 ]
-
-#: Columns of the export, in the platform's order (``too_fast`` is optional).
-REQUIRED_COLUMNS: tuple[str, ...] = (
-    "study",
-    "group",
-    "participant",
-    "age",
-    "gender",
-    "clip",
-    "intended_emotion",
-    "source",
-    "representation",
-    "repetition",
-    "position",
-    "chosen_emotion",
-    "correct",
-    "valence",
-    "arousal",
-    "response_ms",
-    "watched_to_end",
-    "served_at",
-    "answered_at",
-)
-
-#: Valence and arousal are answered on 1..7 scales.
-RATING_RANGE: tuple[int, int] = (1, 7)
 
 _NUMERIC = ("valence", "arousal", "response_ms", "repetition", "position", "age")
 _BOOLEAN = ("correct", "watched_to_end", "too_fast")

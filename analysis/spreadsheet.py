@@ -10,9 +10,10 @@ negative number stays a number; a text cell that merely looks like one (``-3``) 
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import pandas as pd
+if TYPE_CHECKING:
+    import pandas as pd
 
 __all__ = ["safe_cell", "safe_row", "safe_frame", "FORMULA_STARTS"]
 
@@ -47,8 +48,10 @@ def safe_row(row: dict[str, Any]) -> dict[str, Any]:
 
 def safe_frame(frame: pd.DataFrame) -> pd.DataFrame:
     """A copy of ``frame`` whose text cells (object columns) are made safe; numbers untouched."""
+    from pandas.api.types import is_numeric_dtype  # loaded already: ``frame`` is a DataFrame
+
     out = frame.copy()
     for column in out.columns:
-        if not pd.api.types.is_numeric_dtype(out[column]):
+        if not is_numeric_dtype(out[column]):
             out[column] = out[column].map(safe_cell)
     return out

@@ -176,18 +176,30 @@ def enrolment_visitor(request: HttpRequest, slug: str, data: dict) -> Visitor:
 
 def trial_payload(next_trial: NextTrial) -> dict:
     trial, clip = next_trial.trial, next_trial.trial.clip
+    # Each clip signed once per payload: on S3 every ``.url`` signs anew (work on the hottest
+    # endpoint, and a browser cache miss when the same clip comes back under a new signature).
+    signed: dict[int, tuple[str, list[dict[str, str]]]] = {}
+
+    def urls_of(c) -> tuple[str, list[dict[str, str]]]:
+        if c.pk not in signed:
+            url = c.video.url
+            signed[c.pk] = (url, clip_sources(c, url=url))
+        return signed[c.pk]
+
+    url, sources = urls_of(clip)
+    upcoming = [urls_of(t.clip) for t in next_trial.upcoming]
     return {
         "id": trial.pk,
-        "clip_url": clip.video.url,
+        "clip_url": url,
         "poster_url": clip.poster.url if clip.poster else None,
         "position": trial.position,
         "total": next_trial.total,
         "repetition": trial.repetition,
         "duration_s": clip.duration_s,
-        "preload": [t.clip.video.url for t in next_trial.upcoming],
+        "preload": [u for u, _ in upcoming],
         # Every rendition, H.264 MP4 first (the page's <source> elements, in order).
-        "sources": clip_sources(clip),
-        "preload_sources": [clip_sources(t.clip) for t in next_trial.upcoming],
+        "sources": sources,
+        "preload_sources": [s for _, s in upcoming],
     }
 
 

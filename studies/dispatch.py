@@ -108,18 +108,22 @@ def enqueue_on_commit(task, model, pk: int) -> None:
 
 # A clip or run queued less than this long ago is still being sent by its own commit (a
 # build sends its 80 renders one after another): the timer leaves it, or the task would run
-# twice. Past it, an unsent row is one the broker refused, and is sent again.
+# twice. Past it, an unsent row is one the broker refused, and is sent again. A report's
+# commit sends that one row at once, so a report needs no grace (and one queued during a
+# broker outage goes out at the next tick).
 SEND_GRACE_S = 60
+_GRACE_S = {Report: 0, StimulusJob: SEND_GRACE_S, ResampleRun: SEND_GRACE_S}
 
 
 def requeue_pending() -> dict[str, int]:
     """Send the queued reports, clips and re-sampling runs the broker never took."""
     counts = {}
-    settled = timezone.now() - timedelta(seconds=SEND_GRACE_S)
+    now = timezone.now()
     for kind, model, name in OUTBOX:
-        rows = model.objects.filter(status=model.Status.QUEUED, dispatched_at__isnull=True)
-        if model is not Report:  # reports are sent one at a time: no grace needed
-            rows = rows.filter(queued_at__lt=settled)
+        settled = now - timedelta(seconds=_GRACE_S[model])
+        rows = model.objects.filter(
+            status=model.Status.QUEUED, dispatched_at__isnull=True, queued_at__lte=settled
+        )
         ids = list(rows.values_list("pk", flat=True))
         counts[kind] = sum(send(name, model, pk) for pk in ids)
     return counts

@@ -11,6 +11,7 @@ instead: tqdm's bars would redraw in place with cursor moves a log cannot show.
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
@@ -97,8 +98,13 @@ class GenerationBars:
     def in_process(self) -> Iterator[GenerationBars]:
         """Refresh after each Celery task this process runs (the eager, embedded mode)."""
 
+        owner = os.getpid()
+
         def after_task(**_kwargs) -> None:
-            self.refresh()
+            # A forked render process (studies.services.local_render) inherits this receiver;
+            # only the process that draws the bars redraws them.
+            if os.getpid() == owner:
+                self.refresh()
 
         task_postrun.connect(after_task, weak=False)
         try:

@@ -113,11 +113,14 @@ def video_sources(name: str, url: str, *, renditions: list[str] | None = None) -
     return [{"url": url, "type": _CONTENT_TYPES.get(path.suffix, "video/webm")}]
 
 
-def clip_sources(clip) -> list[dict[str, str]]:
-    """:func:`video_sources` of a ``Clip`` (none for a clip without a video)."""
+def clip_sources(clip, *, url: str | None = None) -> list[dict[str, str]]:
+    """:func:`video_sources` of a ``Clip`` (none for a clip without a video).
+
+    ``url``: the video's URL if the caller has it already (on S3 each ``.url`` signs anew).
+    """
     if not clip.video:
         return []
-    return video_sources(clip.video.name, clip.video.url, renditions=clip.renditions)
+    return video_sources(clip.video.name, url or clip.video.url, renditions=clip.renditions)
 
 
 def clip_upload_to(instance, filename: str) -> str:

@@ -11,8 +11,7 @@ import numpy as np
 from django.db.models import Count, Q
 from django.urls import reverse
 
-from analysis.codebook import export_datapackage
-from analysis.io import REQUIRED_COLUMNS
+from analysis.schema import REQUIRED_COLUMNS
 from analysis.spreadsheet import safe_row
 from studies.media import clip_sources
 from studies.models import Clip, Group, Participant, ResampleRun, Response, StimulusJob, Study
@@ -241,6 +240,8 @@ def export_codebook(*, study: Study, filename: str = "responses.csv", include_ex
     in the memory of a few rows however many the study holds.
     """
     import pandas as pd  # heavy: only the exports and reports need it
+
+    from analysis.codebook import export_datapackage  # heavy (pandas), as above
 
     rows = response_rows(study=study, include_excluded=include_excluded)
     frame = pd.DataFrame(_witness_rows(rows), columns=EXPORT_COLUMNS)

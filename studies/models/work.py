@@ -15,6 +15,7 @@ from studies.models.design import Clip, Study
 from synthesis.expressiveness import MIN_ENERGY_RATIO
 
 __all__ = [
+    "WorkRow",
     "Report",
     "MotionDatabase",
     "MotionRecord",
@@ -25,21 +26,37 @@ __all__ = [
 ]
 
 
-class Report(models.Model):
-    """The automated statistical report of a study (built by a Celery task)."""
+class WorkRow(models.Model):
+    """A piece of background work sent through the outbox (``studies.dispatch``).
+
+    The fields every kind shares, so the re-send of unsent rows, the search for rows a dead
+    worker left and the progress figures treat reports, runs and renders alike. Updates that
+    change ``status`` with ``QuerySet.update`` set ``updated_at`` themselves (``auto_now``
+    only acts on ``save``).
+    """
 
     Status = WorkStatus
 
-    study = models.ForeignKey(Study, on_delete=models.CASCADE, related_name="reports")
     status = models.CharField(max_length=10, choices=Status.choices, default=Status.QUEUED)
+    error = models.TextField(blank=True)
+    dispatched_at = models.DateTimeField(null=True, blank=True, help_text="When the broker took it.")
+    queued_at = models.DateTimeField(default=timezone.now, help_text="When it was last queued.")
+    finished_at = models.DateTimeField(null=True, blank=True, help_text="When it last finished.")
+    updated_at = models.DateTimeField(auto_now=True)
+
+    class Meta:
+        abstract = True
+
+
+class Report(WorkRow):
+    """The automated statistical report of a study (built by a Celery task)."""
+
+    study = models.ForeignKey(Study, on_delete=models.CASCADE, related_name="reports")
     trigger = models.CharField(max_length=40, default="manual")
     html = models.FileField(upload_to="reports/", blank=True)
     directory = models.CharField(max_length=300, blank=True)
-    error = models.TextField(blank=True)
     n_participants = models.PositiveIntegerField(default=0)
-    dispatched_at = models.DateTimeField(null=True, blank=True, help_text="When the broker took it.")
     created_at = models.DateTimeField(auto_now_add=True)
-    finished_at = models.DateTimeField(null=True, blank=True)
 
     class Meta:
         ordering = ["-created_at"]
@@ -85,24 +102,16 @@ class MotionRecord(models.Model):
         return self.n_frames / self.fps
 
 
-class ResampleRun(models.Model):
+class ResampleRun(WorkRow):
     """A long LGB re-sampled sequence of one actor and emotion, and its candidate segments."""
-
-    Status = WorkStatus
 
     database = models.ForeignKey(MotionDatabase, on_delete=models.CASCADE, related_name="resample_runs")
     actor = models.CharField(max_length=60)
     emotion = models.CharField(max_length=60)
     n_frames = models.PositiveIntegerField(default=30_000)
     seed = models.BigIntegerField(default=0)
-    status = models.CharField(max_length=10, choices=Status.choices, default=Status.QUEUED)
     output = models.CharField(max_length=300, blank=True, help_text="BVH under MEDIA_ROOT.")
     report = models.JSONField(default=dict, blank=True)
-    error = models.TextField(blank=True)
-    dispatched_at = models.DateTimeField(null=True, blank=True, help_text="When the broker took it.")
-    queued_at = models.DateTimeField(default=timezone.now, help_text="When it was last queued.")
-    finished_at = models.DateTimeField(null=True, blank=True, help_text="When it last finished.")
-    updated_at = models.DateTimeField(auto_now=True)
 
     class Meta:
         constraints = [
@@ -147,23 +156,15 @@ class Candidate(models.Model):
         return self.energy_ratio is None or self.energy_ratio >= MIN_ENERGY_RATIO
 
 
-class StimulusJob(models.Model):
+class StimulusJob(WorkRow):
     """The generation of one clip's video; the experimenter follows these in the admin."""
-
-    Status = WorkStatus
 
     clip = models.OneToOneField(Clip, on_delete=models.CASCADE, related_name="job")
     record = models.ForeignKey(MotionRecord, null=True, blank=True, on_delete=models.PROTECT)
     candidate = models.ForeignKey(Candidate, null=True, blank=True, on_delete=models.PROTECT)
     params = models.JSONField(default=dict)
     key = models.CharField(max_length=64, blank=True, help_text="Hash of inputs and parameters.")
-    status = models.CharField(max_length=10, choices=Status.choices, default=Status.QUEUED)
     attempts = models.PositiveSmallIntegerField(default=0)
-    error = models.TextField(blank=True)
-    dispatched_at = models.DateTimeField(null=True, blank=True, help_text="When the broker took it.")
-    queued_at = models.DateTimeField(default=timezone.now, help_text="When it was last queued.")
-    finished_at = models.DateTimeField(null=True, blank=True, help_text="When it last finished.")
-    updated_at = models.DateTimeField(auto_now=True)
 
     class Meta:
         constraints = [

@@ -14,15 +14,19 @@ from __future__ import annotations
 
 import logging
 from collections import Counter
+from typing import TYPE_CHECKING
 
 import numpy as np
 from django.conf import settings
 from django.db import transaction
 from django.utils import timezone
 
-from analysis.power import PlannedDesign, participants_for_power
 from studies.dispatch import COMPUTE_POWER, deliver
 from studies.models import Clip, Study
+
+if TYPE_CHECKING:
+    # heavy (pandas, scipy, statsmodels): imported where the simulation runs, on a worker
+    from analysis.power import PlannedDesign  # heavy (pandas, scipy): only when a power study is planned
 
 __all__ = [
     "study_planned_design",
@@ -39,6 +43,8 @@ TARGET_POWER = 0.8
 
 def study_planned_design(*, study: Study) -> PlannedDesign:
     """The study's design as ``analysis.power`` simulates it (catch trials left out)."""
+    from analysis.power import PlannedDesign  # heavy (pandas, scipy): only when a power study is planned
+
     clips = list(
         Clip.objects.filter(group__study=study, is_gold=False).values_list("group__name", "intended_emotion")
     )
@@ -74,6 +80,8 @@ def study_power_compute(*, study: Study, n_sims: int | None = None, n_max: int =
 
     ``n_sims`` simulated studies per sample size probed (default ``KINOPSIS_POWER_SIMULATIONS``).
     """
+    from analysis.power import participants_for_power  # heavy (pandas, scipy): on the worker
+
     n_sims = n_sims or settings.KINOPSIS_POWER_SIMULATIONS
     try:
         design = study_planned_design(study=study)

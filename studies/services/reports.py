@@ -26,14 +26,18 @@ def report_request(*, study: Study, trigger: str = "manual") -> Report:
 
 def report_fail(*, report_id: int, error: str) -> None:
     """Mark the report failed with the reason (its study page shows it; it can be retried)."""
+    now = timezone.now()
     Report.objects.filter(pk=report_id).update(
-        status=Report.Status.FAILED, error=error[:4000], finished_at=timezone.now()
+        status=Report.Status.FAILED, error=error[:4000], finished_at=now, updated_at=now
     )
 
 
 def report_retry(*, report: Report) -> None:
     """Queue the build of ``report`` again (after a failure, or a build a dead worker left)."""
-    Report.objects.filter(pk=report.pk).update(status=Report.Status.QUEUED, error="", finished_at=None)
+    now = timezone.now()
+    Report.objects.filter(pk=report.pk).update(
+        status=Report.Status.QUEUED, error="", finished_at=None, queued_at=now, updated_at=now
+    )
     enqueue_on_commit(BUILD_REPORT, Report, report.pk)
 
 
@@ -54,7 +58,7 @@ def report_build(*, report: Report) -> Report:
     from analysis.report import write_report
 
     report.status = Report.Status.RUNNING
-    report.save(update_fields=["status"])
+    report.save(update_fields=["status", "updated_at"])
     study = report.study
     try:
         # Completed, non-pilot participants (abandoned sessions are partial), by pseudonym.
@@ -76,7 +80,7 @@ def report_build(*, report: Report) -> Report:
         report.status = Report.Status.FAILED
         report.error = f"{type(exc).__name__}: {exc}"
         report.finished_at = timezone.now()
-        report.save(update_fields=["status", "error", "finished_at"])
+        report.save(update_fields=["status", "error", "finished_at", "updated_at"])
         logger.exception("report %s of %s failed", report.pk, study.slug)
         return report
     report.status = Report.Status.DONE

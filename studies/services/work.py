@@ -24,7 +24,7 @@ __all__ = ["work_retryable", "work_retry", "resume_generation", "study_work_retr
 _KINDS = {
     StimulusJob: (RENDER_CLIP, "updated_at", lambda row: job_retry(job=row)),
     ResampleRun: (RESAMPLE, "updated_at", lambda row: run_retry(run=row)),
-    Report: (BUILD_REPORT, "created_at", lambda row: report_retry(report=row)),
+    Report: (BUILD_REPORT, "updated_at", lambda row: report_retry(report=row)),
 }
 
 

@@ -120,12 +120,22 @@ def _trial(client, study: Study) -> dict:
     return nxt.json()["trial"]
 
 
-def test_participants_get_presigned_urls_that_serve_ranges(client, s3_media, mocap_job):
+def test_participants_get_presigned_urls_that_serve_ranges(client, s3_media, mocap_job, monkeypatch):
     job = job_run(job=mocap_job)
     clip = Clip.objects.get(pk=job.clip_id)
     study = clip.group.study
     Clip.objects.filter(group__study=study).exclude(pk=clip.pk).delete()  # its one clip
+    signed = []
+    real_url = media_store.MediaS3Storage.url
+    monkeypatch.setattr(
+        media_store.MediaS3Storage,
+        "url",
+        lambda self, name, *a, **k: signed.append(name) or real_url(self, name, *a, **k),
+    )
     trial = _trial(client, study)
+    # One signature per object in a trial's payload (clip_url, sources and preloads share it).
+    mp4 = clip.video.name.removesuffix(".webm") + ".mp4"
+    assert signed.count(clip.video.name) == signed.count(mp4) == 1, signed
     urls = [trial["clip_url"], *(s["url"] for s in trial["sources"])]
     assert [s["type"].split(";")[0] for s in trial["sources"]] == ["video/mp4", "video/webm"]
     for url in urls:

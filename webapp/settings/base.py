@@ -278,6 +278,9 @@ CELERY_BROKER_URL = os.environ.get("CELERY_BROKER_URL", "")
 CELERY_TASK_ALWAYS_EAGER = not CELERY_BROKER_URL
 CELERY_BROKER_URL = CELERY_BROKER_URL or "memory://localhost/"  # never contacted while eager
 CELERY_TASK_EAGER_PROPAGATES = True
+# Without a broker, seed_demo renders a study's clips over this many forked processes
+# (studies.services.local_render; 0: the cores, at most 4).
+KINOPSIS_LOCAL_RENDER_WORKERS = int(os.environ.get("KINOPSIS_LOCAL_RENDER_WORKERS", "0"))
 CELERY_RESULT_BACKEND = os.environ.get("CELERY_RESULT_BACKEND") or None
 CELERY_TASK_ACKS_LATE = True
 CELERY_TASK_REJECT_ON_WORKER_LOST = True

@@ -22,6 +22,7 @@ from studies import media_store
 from studies.generation_bars import GenerationBars
 from studies.links import platform_link
 from studies.models import MotionDatabase, Study
+from studies.services.local_render import study_render_locally
 from studies.services.motion_db import motion_database_import_folder
 from studies.services.paper_studies import (
     STUDY1_SLUG,
@@ -110,6 +111,8 @@ class Command(BaseCommand):
                     one.exclusive_with.add(two)
                     studies += [one, two]
                 for study in [] if defer_clips else studies:
+                    if current_app.conf.task_always_eager:  # no broker: over this machine's cores
+                        study_render_locally(study=study, on_done=bars.refresh)
                     resume_generation(study=study)
             if follow and not current_app.conf.task_always_eager:
                 bars.follow()
