@@ -89,15 +89,21 @@ def _unit(v: np.ndarray) -> np.ndarray:
     return v / np.linalg.norm(v)
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cross product of two 3-vectors: ``np.cross``'s formula without its axis handling,
+    which made most of the time of building a body model (one per reconstruction)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
 def _frame_rule(bone: np.ndarray) -> np.ndarray:
     """Anatomical frame (columns x, y, z, body coordinates) of a bone direction."""
     y = _unit(bone)
     fwd = np.array(_DIRECTIONS["fwd"])
     if abs(y @ fwd) > 0.9:  # a bone along fwd (the foot): x is the body's right
         x = _unit(np.array(_DIRECTIONS["right"]) - (np.array(_DIRECTIONS["right"]) @ y) * y)
-        return np.column_stack([x, y, np.cross(x, y)])
+        return np.column_stack([x, y, _cross(x, y)])
     z = _unit(fwd - (fwd @ y) * y)
-    return np.column_stack([np.cross(y, z), y, z])
+    return np.column_stack([_cross(y, z), y, z])
 
 
 def _mirror_direction(name: str) -> str:
@@ -383,7 +389,7 @@ def body_model(
 def _lateral_frame(lateral: np.ndarray, bone: np.ndarray) -> np.ndarray:
     """Frame with ``y`` along ``bone`` and ``x`` along ``lateral`` made orthogonal to it."""
     x = _unit(lateral - (lateral @ bone) * bone)
-    return np.column_stack([x, bone, np.cross(x, bone)])
+    return np.column_stack([x, bone, _cross(x, bone)])
 
 
 def _check_reference(reference: np.ndarray | None, n: int) -> np.ndarray:

@@ -21,6 +21,7 @@ __all__ = [
     "rotation_orders",
     "local_transforms",
     "global_transforms",
+    "global_from_local",
     "forward_kinematics",
     "end_site_positions",
     "body_height",
@@ -61,16 +62,22 @@ def local_transforms(motion: Motion) -> tuple[np.ndarray, np.ndarray]:
     rotations = np.empty((n_frames, n_joints, 3, 3))
     translations = np.broadcast_to(skeleton.offsets, (n_frames, n_joints, 3)).copy()
     values = motion.values
+    # joints grouped by Euler order: one batched composition per order, not one per joint
+    # (the per-joint numpy calls were most of the time of a whole IK reconstruction)
+    by_order: dict[str, tuple[list[int], list[list[int]]]] = {}
     for j, columns in enumerate(_channel_columns(skeleton)):
         for axis, name in enumerate(POSITION_CHANNELS):
             if name in columns:
                 translations[:, j, axis] = values[:, columns[name]]
         rot = [(name[0], columns[name]) for name in skeleton.channels[j] if name in ROTATION_CHANNELS]
         if rot:
-            angles = np.deg2rad(values[:, [col for _, col in rot]])
-            rotations[:, j] = compose_axes(angles, "".join(axis for axis, _ in rot))
+            joints, cols = by_order.setdefault("".join(axis for axis, _ in rot), ([], []))
+            joints.append(j)
+            cols.append([col for _, col in rot])
         else:
             rotations[:, j] = np.eye(3)
+    for order, (joints, cols) in by_order.items():
+        rotations[:, joints] = compose_axes(np.deg2rad(values[:, cols]), order)
     return rotations, translations
 
 
@@ -89,6 +96,15 @@ def _accumulate(
                 "fab,fb->fa", global_rot[:, parent], translations[:, j]
             )
     return global_rot, global_pos
+
+
+def global_from_local(
+    skeleton: Skeleton, rotations: np.ndarray, translations: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """World rotations (F, J, 3, 3) and positions (F, J, 3) from the local transforms that
+    :func:`local_transforms` returns (so a caller that has them does not read the channels
+    twice); :func:`global_transforms` is ``global_from_local(skeleton, *local_transforms(m))``."""
+    return _accumulate(skeleton, rotations, translations)
 
 
 def global_transforms(motion: Motion) -> tuple[np.ndarray, np.ndarray]:

@@ -58,11 +58,16 @@ from synthesis.ik.solver import (
     solve_postures,
 )
 from synthesis.ik.sweep import PostureSolution, solve_in_pelvis_frame
-from synthesis.kinematics import forward_kinematics, local_transforms, motion_from_local_rotations
+from synthesis.kinematics import (
+    forward_kinematics,
+    global_from_local,
+    local_transforms,
+    motion_from_local_rotations,
+)
 from synthesis.mapping import ChainMap, detect_chain_map
 from synthesis.postures import joint_angles
 from synthesis.rotations import DOF_NAMES
-from synthesis.skeleton import Motion, Skeleton
+from synthesis.skeleton import POSITION_CHANNELS, Motion, Skeleton
 from synthesis.trajectories import Trajectories, extract_trajectories
 
 __all__ = [
@@ -137,31 +142,39 @@ def _leg_length(model: BodyModel) -> float:
 
 
 def _place_pelvis(
-    model: BodyModel, local: np.ndarray, positions: np.ndarray, rotations: np.ndarray
+    model: BodyModel,
+    local: np.ndarray,
+    positions: np.ndarray,
+    rotations: np.ndarray,
+    translations: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray | None]:
     """Set the pelvis's local rotation in ``local`` (in place) so its world frame is
     ``rotations`` (F, 3, 3) at ``positions`` (F, 3); return the root positions and the
-    translations for :func:`motion_from_local_rotations`."""
+    translations (F, J, 3) for :func:`motion_from_local_rotations`: ``translations``
+    (each frame's bone offsets, default the rest offsets) with the pelvis's set."""
     skeleton, pelvis = model.skeleton, model.pelvis
     chain = [pelvis]
     while skeleton.parents[chain[-1]] >= 0:
         chain.append(int(skeleton.parents[chain[-1]]))
     above = chain[1:][::-1]  # the pelvis's ancestors, root first: kept at rest
-    rest = np.zeros(3)
+    n_frames = len(positions)
+    offsets = np.broadcast_to(skeleton.offsets, (n_frames,) + skeleton.offsets.shape)
+    if translations is not None:
+        offsets = translations
+    rest = np.zeros((n_frames, 3))
     parent_rot = np.eye(3)
     for j in above:
-        rest = rest + parent_rot @ skeleton.offsets[j]
+        rest = rest + offsets[:, j] @ parent_rot.T
         parent_rot = parent_rot @ local[0, j]
-    n_frames = len(positions)
     local[:, pelvis] = parent_rot.T @ rotations
     if pelvis == 0:
-        return positions, None
-    translations = np.broadcast_to(skeleton.offsets, (n_frames,) + skeleton.offsets.shape).copy()
-    root = np.broadcast_to(skeleton.offsets[0], (n_frames, 3)).copy()
+        return positions, translations
+    translations = offsets.copy()
+    root = offsets[:, 0].copy()
     if any(c.endswith("position") for c in skeleton.channels[pelvis]):
         translations[:, pelvis] = (positions - rest) @ parent_rot
     else:  # move the whole skeleton by its root instead
-        root = root + positions - (rest + parent_rot @ skeleton.offsets[pelvis])
+        root = root + positions - (rest + offsets[:, pelvis] @ parent_rot.T)
     return root, translations
 
 
@@ -178,6 +191,8 @@ def solve_ik(
     first_iter: int = 30,
     tol: float | None = None,
     prior: float = 0.5,
+    translations: np.ndarray | None = None,
+    model: BodyModel | None = None,
     backend: str = "numba",
 ) -> IKResult:
     """Full-body motion from target trajectories, one IK controller per chain.
@@ -212,6 +227,14 @@ def solve_ik(
         on the Bandai skeleton, a sixth of the 0.2 cm accuracy target).
     prior : float
         Gain of the standing-posture prior in the null space of the targets (0 to 1).
+    translations : array of shape (F, J, 3), optional, file unit
+        Each frame's local translation of every joint (a file's per-frame position
+        channels, :func:`synthesis.kinematics.local_transforms`): the bones the chains'
+        kinematics use in that frame, written into the output's position channels of the
+        joints below the root. Default: the rest offsets.
+    model : BodyModel, optional
+        The body model of ``skeleton`` and ``chain_map``, if already built (then
+        ``limits`` and ``reference`` are not used).
     backend : {"numba", "numpy"}
         ``"numba"``: the compiled damped least squares (:mod:`synthesis.ik.kernels`);
         ``"numpy"``: the batched numpy reference. They agree to rounding.
@@ -225,12 +248,25 @@ def solve_ik(
     _check_solver_options(segment, max_iter, first_iter, tol, prior)
     _check_backend(backend)
     chain_map = detect_chain_map(skeleton) if chain_map is None else chain_map
-    model = body_model(skeleton, chain_map, limits=limits, reference=reference)
+    if model is None:
+        model = body_model(skeleton, chain_map, limits=limits, reference=reference)
+    elif model.skeleton is not skeleton:
+        raise ValueError("`model` was built for another skeleton")
     if initial is not None:
         initial = np.asarray(initial, dtype=np.float64)
         if initial.shape != (skeleton.n_joints, 3, 3):
             raise ValueError(f"`initial` must have shape ({skeleton.n_joints}, 3, 3), got {initial.shape}")
     fixed = model.neutral.copy() if initial is None else initial.copy()
+    n_frames = len(trajectories.root_positions)
+    if translations is not None:
+        translations = np.asarray(translations, dtype=np.float64)
+        if translations.shape != (n_frames, skeleton.n_joints, 3):
+            raise ValueError(
+                f"`translations` must have shape ({n_frames}, {skeleton.n_joints}, 3), "
+                f"got {translations.shape}"
+            )
+        if not np.all(np.isfinite(translations)):
+            raise ValueError("`translations` contains non-finite values")
     start = time.perf_counter()
     root_r = np.asarray(trajectories.root_rotations, dtype=np.float64)
     frame_r = np.asarray(trajectories.frame_rotations, dtype=np.float64)
@@ -250,10 +286,11 @@ def solve_ik(
         repair=5e-3 * _leg_length(model),
         initial=None if initial is None else _chain_angles(model, initial),
         frame_rate=1.0 / trajectories.frame_time,
+        offsets=translations,
         backend=backend,
     )
     local = solution.local
-    root, translations = _place_pelvis(model, local, trajectories.root_positions, root_r)
+    root, translations = _place_pelvis(model, local, trajectories.root_positions, root_r, translations)
     motion = motion_from_local_rotations(
         skeleton, local, root, trajectories.frame_time, translations=translations
     )
@@ -277,12 +314,13 @@ def _chain_angles(model: BodyModel, rotations: np.ndarray) -> dict[str, np.ndarr
     return out
 
 
-def _summary(errors: np.ndarray) -> dict[str, float]:
-    return {
-        "mean": float(np.mean(errors)),
-        "p99": float(np.percentile(errors, 99)),
-        "max": float(np.max(errors)),
-    }
+def _summaries(errors: np.ndarray) -> list[dict[str, float]]:
+    """Mean, 99th percentile and max over frames of each column of ``errors`` (F, K): one
+    vectorised pass (a percentile call per joint was a fifth of a reconstruction)."""
+    mean, p99, peak = errors.mean(axis=0), np.percentile(errors, 99, axis=0), errors.max(axis=0)
+    return [
+        {"mean": float(a), "p99": float(b), "max": float(c)} for a, b, c in zip(mean, p99, peak, strict=True)
+    ]
 
 
 def reconstruction_report(original: Motion, reconstructed: Motion, chain_map: ChainMap) -> dict:
@@ -302,11 +340,15 @@ def reconstruction_report(original: Motion, reconstructed: Motion, chain_map: Ch
     """
     if original.n_frames != reconstructed.n_frames:
         raise ValueError("`original` and `reconstructed` differ in frame count")
-    a, b = forward_kinematics(original), forward_kinematics(reconstructed)
+    return _report(forward_kinematics(original), forward_kinematics(reconstructed), original, chain_map)
+
+
+def _report(a: np.ndarray, b: np.ndarray, original: Motion, chain_map: ChainMap) -> dict:
+    """:func:`reconstruction_report` from the joint positions (F, J, 3) of both motions."""
     dist = np.linalg.norm(a - b, axis=-1)
-    targets = {"pelvis": _summary(dist[:, chain_map["pelvis"]])}
-    targets.update({name: _summary(dist[:, chain_map[role]]) for name, role in TARGET_ROLES.items()})
-    joints = {name: _summary(dist[:, j]) for j, name in enumerate(original.skeleton.names)}
+    joints = dict(zip(original.skeleton.names, _summaries(dist), strict=True))
+    targets = {"pelvis": joints[chain_map.name("pelvis")]}
+    targets.update({name: joints[chain_map.name(role)] for name, role in TARGET_ROLES.items()})
     return {"targets": targets, "joints": joints}
 
 
@@ -336,16 +378,28 @@ def reconstruct(
     """
     if not isinstance(motion, Motion):
         raise TypeError(f"`motion` must be a Motion, got {type(motion).__name__}")
-    chain_map = detect_chain_map(motion.skeleton) if chain_map is None else chain_map
+    skeleton = motion.skeleton
+    chain_map = detect_chain_map(skeleton) if chain_map is None else chain_map
     trajectories = extract_trajectories(motion, chain_map)
-    rotations = local_transforms(motion)[0]
+    rotations, translations = local_transforms(motion)
     try:
-        body_model(motion.skeleton, chain_map, limits=limits)
-        reference = None
+        model = body_model(skeleton, chain_map, limits=limits)
     except ValueError:  # a rest pose that is not standing: use the recording's own
-        reference = rotations[standing_frame(motion.skeleton, chain_map, rotations)]
-    result = solve_ik(trajectories, motion.skeleton, chain_map, limits=limits, reference=reference, **options)
-    report = reconstruction_report(motion, result.motion, chain_map)
+        reference = rotations[standing_frame(skeleton, chain_map, rotations)]
+        model = body_model(skeleton, chain_map, limits=limits, reference=reference)
+    # the file's own bones: per-frame position channels of joints below the root
+    moving = any(c in POSITION_CHANNELS for channels in skeleton.channels[1:] for c in channels)
+    result = solve_ik(
+        trajectories,
+        skeleton,
+        chain_map,
+        model=model,
+        translations=translations if moving else None,
+        **options,
+    )
+    # the capture's joint positions from the transforms read above (not read twice)
+    original = global_from_local(skeleton, rotations, translations)[1]
+    report = _report(original, forward_kinematics(result.motion), motion, chain_map)
     report.update(
         n_frames=motion.n_frames,
         frames_per_second=result.frames_per_second,

@@ -16,7 +16,7 @@ import numpy as np
 from synthesis.chains import BodyModel, JointSpec
 from synthesis.rotations import DOF_NAMES
 
-__all__ = ["TARGET_ROLES", "TARGET_WEIGHTS", "ChainSolver", "chain_solvers"]
+__all__ = ["TARGET_ROLES", "TARGET_WEIGHTS", "ChainSolver", "chain_solvers", "sphere_radii"]
 
 # Targets of each chain and their weights: the hand is the arm's primary task, the elbow
 # a secondary one (both are reached exactly when they are consistent, as in a recording).
@@ -197,16 +197,28 @@ def _single_solver(model: BodyModel, name: str) -> dict:
     )
 
 
-def _sphere_radius(model: BodyModel, target: str) -> float:
-    """Upper-arm length for a sphere target (rest distance shoulder to elbow), else 0."""
-    if target not in _SPHERES:
-        return 0.0
+def _sphere_radius(model: BodyModel, target: str, offsets: np.ndarray | None = None) -> float | np.ndarray:
+    """Upper-arm length for a sphere target (distance shoulder to elbow), else 0: at
+    rest, or per frame (F,) from bone offsets (F, J, 3)."""
     skeleton = model.skeleton
+    offsets = skeleton.offsets if offsets is None else offsets
+    if target not in _SPHERES:
+        return 0.0 if offsets.ndim == 2 else np.zeros(len(offsets))
     joint, end = model.roles[_JOINT_ROLES[target]], model.roles[_JOINT_ROLES[_SPHERES[target]]]
-    length = np.zeros(3)
+    length = np.zeros(offsets.shape[:-2] + (3,))
     while end != joint:
-        length, end = length + skeleton.offsets[end], int(skeleton.parents[end])
-    return float(np.linalg.norm(length))
+        length, end = length + offsets[..., end, :], int(skeleton.parents[end])
+    norm = np.linalg.norm(length, axis=-1)
+    return float(norm) if norm.ndim == 0 else norm
+
+
+def sphere_radii(model: BodyModel, chain: ChainSolver, offsets: np.ndarray) -> np.ndarray:
+    """Sphere-target radii (F, G, T) of ``chain`` for each frame's bone offsets (F, J, 3)
+    (0 for point targets): as :attr:`ChainSolver.radius`, with the bones of each frame."""
+    return np.stack(
+        [np.stack([_sphere_radius(model, t, offsets) for t in names], axis=-1) for names in chain.targets],
+        axis=1,
+    )
 
 
 def _group(parts: list[tuple[str, dict]]) -> ChainSolver:

@@ -116,6 +116,7 @@ def _chain_fk(
 ):
     """Target positions ``pos_out`` (T, 3) of one posture ``theta`` (n,), and with
     ``want_jac`` the Jacobian ``jac_out`` (T, 3, n): as ``solver._chain_fk`` for B = 1.
+    ``offsets`` (P, 3) are the posture's own bone offsets (per-frame translations);
     ``work`` is :func:`_workspace`."""
     padded, devs, swings, jls, rot, pos, joint_pos, joint_frame, tmp, with_jl, with_swing = work
     n = theta.shape[0]
@@ -136,7 +137,7 @@ def _chain_fk(
         k = path_parent[i]
         parent_r = base_r if k < 0 else rot[k]
         parent_p = base_p if k < 0 else pos[k]
-        off = offsets[g, i]
+        off = offsets[i]
         for r in range(3):
             pos[i, r] = parent_p[r] + (
                 parent_r[r, 0] * off[0] + parent_r[r, 1] * off[1] + parent_r[r, 2] * off[2]
@@ -154,8 +155,17 @@ def _chain_fk(
     for t in range(n_targets):
         for r in range(3):
             pos_out[t, r] = pos[target_path[t], r]
-    if not want_jac:
-        return
+    if want_jac:
+        _jacobian(n, moves, col_joint, col_kind, pos_out, jac_out, work)
+
+
+@njit(cache=True)
+def _jacobian(n, moves, col_joint, col_kind, pos_out, jac_out, work):
+    """The Jacobian ``jac_out`` (T, 3, n) of the posture whose :func:`_chain_fk` last
+    filled ``work`` and ``pos_out``: computed only for the trials a step keeps."""
+    _, _, swings, jls, _, _, joint_pos, joint_frame, _, with_jl, with_swing = work
+    n_spec = swings.shape[0]
+    n_targets = pos_out.shape[0]
     for s in range(n_spec):
         _matmul3(joint_frame[s], jls[s], with_jl[s])
         _matmul3(joint_frame[s], swings[s], with_swing[s])
@@ -300,9 +310,15 @@ def solve_postures_compiled(
     slack_far,
     straggler_iter,
     stragglers,
+    stall_tol,
+    stall_steps,
 ):
     """The compiled :func:`synthesis.ik.solver.solve_postures`; arrays per posture (B, ...)
-    already gathered by group, ``pulled`` already times the prior's gain.
+    already gathered by group (``offsets`` (B, P, 3) too), ``pulled`` already times the
+    prior's gain.
+
+    A posture also stops after ``stall_steps`` kept steps in a row that lower a cost
+    still above ``accept`` by at most ``stall_tol`` of it (a target out of reach).
 
     Returns ``theta`` (B, n), ``error`` (B, T) and ``iterations`` (B,).
     """
@@ -316,6 +332,7 @@ def solve_postures_compiled(
     lam = np.full(b_total, damping * scale)
     gain = np.ones(b_total)
     iterations = np.zeros(b_total, dtype=np.int64)
+    streak = np.zeros(b_total, dtype=np.int64)
     active = np.ones(b_total, dtype=np.bool_)
     res = np.empty(m)
     unit = np.zeros((n_targets, 3))
@@ -345,7 +362,7 @@ def solve_postures_compiled(
             fixed[q],
             frames,
             axes_t,
-            offsets,
+            offsets[q],
             path_parent,
             path_spec,
             target_path,
@@ -428,7 +445,7 @@ def solve_postures_compiled(
                 fixed[q],
                 frames,
                 axes_t,
-                offsets,
+                offsets[q],
                 path_parent,
                 path_spec,
                 target_path,
@@ -437,7 +454,7 @@ def solve_postures_compiled(
                 twist_cols,
                 col_joint,
                 col_kind,
-                True,
+                False,
                 pos_t,
                 jac_t,
                 fk_work,
@@ -447,16 +464,22 @@ def solve_postures_compiled(
             better = cost_t <= cost[q] or cost_t <= accept
             iterations[q] += 1
             if better:
+                if cost_t > accept and cost[q] - cost_t <= stall_tol * cost[q]:
+                    streak[q] += 1
+                else:
+                    streak[q] = 0
                 theta[q] = trial
                 cost[q] = cost_t
                 cache_pos[q] = pos_t
-                cache_jac[q] = jac_t
+                # the Jacobian of a kept trial only, from the workspace its FK left
+                _jacobian(n, moves, col_joint, col_kind, pos_t, cache_jac[q], fk_work)
                 lam[q] = max(lam[q] * 0.2, min_damping * scale)
                 gain[q] = min(gain[q] * 2.0, 1.0)
             else:
                 lam[q] *= 10.0
                 gain[q] *= 0.5
-            if (better and moved < step_tol and cost[q] <= accept) or lam[q] > 1e6 * scale:
+            settled = better and moved < step_tol and cost[q] <= accept
+            if settled or lam[q] > 1e6 * scale or streak[q] >= stall_steps:
                 active[q] = False
                 n_active -= 1
     error = np.empty((b_total, n_targets))
@@ -473,12 +496,14 @@ def solve_postures_compiled(
 @njit(cache=True)
 def pelvis_frame_fk(local, joints, parents, offsets):
     """Global rotations (B, J, 3, 3) and positions (B, J, 3) in the pelvis frame of
-    ``joints`` (pelvis descendants, parents first) from local rotations (B, J, 3, 3);
-    other joints are identity / zero: the compiled ``sweep._pelvis_frame_fk``."""
+    ``joints`` (pelvis descendants, parents first) from local rotations (B, J, 3, 3) and
+    bone offsets (B, J, 3), or (1, J, 3) for all frames; other joints are identity /
+    zero: the compiled ``sweep._pelvis_frame_fk``."""
     b, n_joints = local.shape[0], local.shape[1]
     rot = np.zeros((b, n_joints, 3, 3))
     pos = np.zeros((b, n_joints, 3))
     for f in range(b):
+        off = offsets[f if offsets.shape[0] > 1 else 0]
         for j in range(n_joints):
             rot[f, j, 0, 0] = rot[f, j, 1, 1] = rot[f, j, 2, 2] = 1.0
         for q in range(joints.shape[0]):
@@ -486,9 +511,7 @@ def pelvis_frame_fk(local, joints, parents, offsets):
             p = parents[j]
             for r in range(3):
                 pos[f, j, r] = pos[f, p, r] + (
-                    rot[f, p, r, 0] * offsets[j, 0]
-                    + rot[f, p, r, 1] * offsets[j, 1]
-                    + rot[f, p, r, 2] * offsets[j, 2]
+                    rot[f, p, r, 0] * off[j, 0] + rot[f, p, r, 1] * off[j, 1] + rot[f, p, r, 2] * off[j, 2]
                 )
             _matmul3(rot[f, p], local[f, j], rot[f, j])
     return rot, pos

@@ -43,6 +43,11 @@ _STANDING_SHARE = 0.1
 _STEP_TOL = 1e-2  # radians: a posture is settled when no angle moves more
 _STRAGGLER_ITER, _STRAGGLERS = 8, 0.02
 _MAX_SWING = np.radians(170.0)  # longest swing of a joint, whatever its box allows
+# Stall test: a posture whose cost is still above the acceptance level stops after
+# _STALL_STEPS kept steps in a row, each lowering the cost by at most _STALL_TOL of it.
+# Targets out of reach (re-sampled effectors that drift apart) never pass the
+# convergence test and used all their iterations; reachable ones reach ``accept`` first.
+_STALL_TOL, _STALL_STEPS = 1e-3, 5
 
 
 # --------------------------------------------------------------------------- kinematics
@@ -74,18 +79,21 @@ def _chain_fk(
     fixed: np.ndarray,
     *,
     jacobian: bool,
+    offsets: np.ndarray | None = None,
 ):
     """Target positions (B, T, 3) of a batch of chain postures, and their Jacobian.
 
     theta (B, n) angles, group (B,) index into the chain's groups, base_r (B, 3, 3) and
     base_p (B, 3) the base frame, fixed (B, P, 3, 3) local rotations of the path joints the
-    chain does not move. The Jacobian has shape (B, T, 3, n); the deviations
-    (B, S, 3, 3) come third. The rotations of all joints are computed in one batch, so
-    only the products down the path loop over joints (numpy call overhead, not
-    arithmetic, is the cost at these sizes).
+    chain does not move, offsets (B, P, 3) each posture's bone offsets along the path
+    (default: the rest offsets; a file's per-frame translations otherwise). The Jacobian
+    has shape (B, T, 3, n); the deviations (B, S, 3, 3) come third. The rotations of all
+    joints are computed in one batch, so only the products down the path loop over
+    joints (numpy call overhead, not arithmetic, is the cost at these sizes).
     """
     b = len(theta)
-    frames, axes_t, offsets = chain.frames[group], chain.axes_t[group], chain.offsets[group]
+    frames, axes_t = chain.frames[group], chain.axes_t[group]
+    offsets = chain.offsets[group] if offsets is None else offsets
     devs, swing, jl = _deviations(chain, theta, jacobian=jacobian)
     n_joints = len(chain.slices)
     rot = [None] * len(chain.path_parent)
@@ -174,6 +182,9 @@ def solve_postures(
     damping: float,
     toward: np.ndarray | None = None,
     step_tol: float = _STEP_TOL,
+    offsets: np.ndarray | None = None,
+    radius: np.ndarray | None = None,
+    stall_tol: float | None = None,
     backend: str = "numba",
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Damped least squares on a batch of postures of one chain, inside the joint limits.
@@ -212,6 +223,16 @@ def solve_postures(
         The prior's reference posture (default: the chain's standing posture).
     step_tol : float, radians
         A posture is settled when no angle moves by more (the prior's pull has settled).
+    offsets : array of shape (B, P, 3), optional, file unit
+        Each posture's bone offsets along the chain's path (a file's per-frame
+        translation channels); default the rest offsets ``chain.offsets[group]``.
+    radius : array of shape (B, T), optional, file unit
+        Each posture's sphere-target radii (0 for a point target); default
+        ``chain.radius[group]``.
+    stall_tol : float, optional
+        A posture whose targets are still missed stops after :data:`_STALL_STEPS` kept
+        steps in a row that each lower its cost by at most this share (0: never;
+        default :data:`_STALL_TOL`).
     backend : {"numba", "numpy"}
         ``"numba"`` runs the compiled loop of :mod:`synthesis.ik.kernels` (the same
         algorithm and schedule, equal to rounding); ``"numpy"`` the batched numpy code
@@ -225,9 +246,12 @@ def solve_postures(
     iterations : int array of shape (B,)
     """
     _check_backend(backend)
+    stall_tol = _STALL_TOL if stall_tol is None else float(stall_tol)
     lower, upper = chain.lower[group], chain.upper[group]
     standing = chain.standing[group] if toward is None else toward
-    radius, pulled = chain.radius[group], chain.pulled[group] * prior
+    radius = chain.radius[group] if radius is None else np.asarray(radius, dtype=np.float64)
+    offsets = chain.offsets[group] if offsets is None else np.asarray(offsets, dtype=np.float64)
+    pulled = chain.pulled[group] * prior
     scale = float(np.mean(np.sum((goal - base_p[:, None, :]) ** 2, axis=-1))) + 1e-12
     if backend == "numba":
         return _solve_compiled(
@@ -238,6 +262,7 @@ def solve_postures(
             base_p,
             goal,
             fixed,
+            offsets,
             lower,
             upper,
             standing,
@@ -248,14 +273,16 @@ def solve_postures(
             scale=scale,
             damping=damping,
             step_tol=step_tol,
+            stall_tol=stall_tol,
         )
     theta = _cap_swing(chain, np.clip(theta0, lower, upper))
     b = len(theta)
     lam = np.full(b, damping * scale)
-    pos, _, _ = _chain_fk(chain, theta, group, base_r, base_p, fixed, jacobian=False)
+    pos, _, _ = _chain_fk(chain, theta, group, base_r, base_p, fixed, jacobian=False, offsets=offsets)
     res, _ = _residual(chain, pos, goal, radius)
     cost = np.einsum("bi,bi->b", res, res)
     iterations = np.zeros(b, dtype=np.int64)
+    streak = np.zeros(b, dtype=np.int64)  # kept steps in a row that barely helped
     m = res.shape[1]
     eye_m = np.eye(m)
     accept = (tol * float(chain.weights.min())) ** 2
@@ -264,7 +291,9 @@ def solve_postures(
     # null space does not quite contain cannot then block the targets' progress
     gain = np.ones(b)
     # target positions and Jacobian at the current angles, kept from the accepted trial
-    cache_pos, cache_jac, _ = _chain_fk(chain, theta, group, base_r, base_p, fixed, jacobian=True)
+    cache_pos, cache_jac, _ = _chain_fk(
+        chain, theta, group, base_r, base_p, fixed, jacobian=True, offsets=offsets
+    )
     for it in range(max_iter):
         # a few slow postures would cost whole iterations of overhead: past a few
         # iterations, stop when at most 2 % of the batch is left (the caller repairs
@@ -292,11 +321,21 @@ def solve_postures(
         step = np.einsum("bij,bi->bj", jac, task - pull) + pull_to
         trial = _cap_swing(chain, np.clip(th + step, lower[active], upper[active]))
         pos_t, jac_t, _ = _chain_fk(
-            chain, trial, g, base_r[active], base_p[active], fixed[active], jacobian=True
+            chain,
+            trial,
+            g,
+            base_r[active],
+            base_p[active],
+            fixed[active],
+            jacobian=True,
+            offsets=offsets[active],
         )
         res_t, _ = _residual(chain, pos_t, goal[active], radius[active])
         cost_t = np.einsum("bi,bi->b", res_t, res_t)
-        better = (cost_t <= cost[active]) | (cost_t <= accept)
+        old = cost[active]
+        better = (cost_t <= old) | (cost_t <= accept)
+        flat = (cost_t > accept) & (old - cost_t <= stall_tol * old)
+        streak[active] = np.where(better, np.where(flat, streak[active] + 1, 0), streak[active])
         iterations[active] += 1
         good = active[better]
         theta[good], res[good], cost[good] = trial[better], res_t[better], cost_t[better]
@@ -307,6 +346,7 @@ def solve_postures(
         gain[active[~better]] *= 0.5
         moved = np.max(np.abs(trial - th), axis=1)
         done = (better & (moved < step_tol) & (cost[active] <= accept)) | (lam[active] > 1e6 * scale)
+        done |= streak[active] >= _STALL_STEPS
         active = active[~done]
     res, _ = _residual(chain, cache_pos, goal, radius)
     error = np.linalg.norm(res.reshape(cache_pos.shape), axis=-1) / chain.weights
@@ -339,6 +379,7 @@ def _solve_compiled(
     base_p: np.ndarray,
     goal: np.ndarray,
     fixed: np.ndarray,
+    offsets: np.ndarray,
     lower: np.ndarray,
     upper: np.ndarray,
     toward: np.ndarray,
@@ -350,6 +391,7 @@ def _solve_compiled(
     scale: float,
     damping: float,
     step_tol: float,
+    stall_tol: float,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """:func:`solve_postures` through the compiled kernel (same arguments, gathered)."""
     from synthesis.ik.kernels import solve_postures_compiled  # heavy: loads numba
@@ -376,7 +418,7 @@ def _solve_compiled(
         c(chain.weights),
         c(chain.frames),
         c(chain.axes_t),
-        c(chain.offsets),
+        c(offsets),
         c(chain.path_parent, i64),
         c(chain.path_spec, i64),
         c(chain.target_path, i64),
@@ -397,6 +439,8 @@ def _solve_compiled(
         float(_SPHERE_SLACK),
         int(_STRAGGLER_ITER),
         float(_STRAGGLERS),
+        float(stall_tol),
+        int(_STALL_STEPS),
     )
 
 
@@ -431,6 +475,7 @@ def limb_guess(
     base_p: np.ndarray,
     goal: np.ndarray,
     theta: np.ndarray,
+    offsets: np.ndarray | None = None,
 ) -> np.ndarray:
     """Closed-form starting angles of a limb whose middle joint is a target (the arm).
 
@@ -451,6 +496,8 @@ def limb_guess(
         Target positions, in the order of the chain's targets.
     theta : array of shape (B, n), radians
         Angles of the joints before the ball joint; the rest is overwritten.
+    offsets : array of shape (B, P, 3), optional, file unit
+        Bone offsets along the path (default: the rest offsets).
 
     Returns
     -------
@@ -478,8 +525,10 @@ def limb_guess(
         base_p,
         np.tile(np.eye(3), (len(theta), len(chain.path_parent), 1, 1)),
         jacobian=False,
+        offsets=offsets,
     )
-    frames, axes_t, offsets = chain.frames[group], chain.axes_t[group], chain.offsets[group]
+    frames, axes_t = chain.frames[group], chain.axes_t[group]
+    offsets = chain.offsets[group] if offsets is None else offsets
     rot, pos = base_r, base_p
     for i in _ancestors(chain, i_ball):
         pos = pos + np.einsum("bij,bj->bi", rot, offsets[:, i])

@@ -10,7 +10,7 @@ import numpy as np
 from scipy.ndimage import gaussian_filter1d, median_filter
 
 from synthesis.chains import BodyModel
-from synthesis.ik.chain_solver import _SPHERES, TARGET_ROLES, ChainSolver, chain_solvers
+from synthesis.ik.chain_solver import _SPHERES, TARGET_ROLES, ChainSolver, chain_solvers, sphere_radii
 from synthesis.ik.solver import _STANDING_SHARE, deviations_of, limb_guess, solve_postures
 
 __all__ = ["PostureSolution", "solve_in_pelvis_frame"]
@@ -26,18 +26,20 @@ _SMOOTH_PRIOR = 0.5
 
 
 def _pelvis_frame_fk(
-    model: BodyModel, local: np.ndarray, joints: tuple[int, ...]
+    model: BodyModel, local: np.ndarray, joints: tuple[int, ...], offsets: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
     """Global rotations and positions (B, J, ...) in the pelvis frame of ``joints``
-    (pelvis descendants, parents first); other entries are left as identity / zero."""
+    (pelvis descendants, parents first); other entries are left as identity / zero.
+    ``offsets`` (B, J, 3): each frame's bone offsets (default: the rest offsets)."""
     b = local.shape[0]
     n = model.skeleton.n_joints
     rot = np.tile(np.eye(3), (b, n, 1, 1))
     pos = np.zeros((b, n, 3))
-    parents, offsets = model.skeleton.parents, model.skeleton.offsets
+    parents = model.skeleton.parents
+    offsets = np.broadcast_to(model.skeleton.offsets, (b, n, 3)) if offsets is None else offsets
     for j in joints:
         p = parents[j]
-        pos[:, j] = pos[:, p] + rot[:, p] @ offsets[j]
+        pos[:, j] = pos[:, p] + (rot[:, p] @ offsets[:, j, :, None])[..., 0]
         rot[:, j] = rot[:, p] @ local[:, j]
     return rot, pos
 
@@ -93,6 +95,9 @@ class _State:
     iterations: np.ndarray
     initial: dict[str, np.ndarray] | None
     options: dict
+    # per-frame bone offsets (F, J, 3) and per chain sphere radii (F, G, T), None: at rest
+    offsets: np.ndarray | None = None
+    radius: list[np.ndarray] | None = None
 
 
 def _solve_frames(
@@ -118,9 +123,13 @@ def _solve_frames(
     for c, chain in enumerate(state.solvers):
         if c not in chains:
             continue
-        glob_r, glob_p = _frame_fk(state, block)
+        glob_r, glob_p = _frame_fk(state, block, frames)
         groups = len(chain.names)
         group = np.repeat(np.arange(groups), size)
+        offsets = radius = None
+        if state.offsets is not None:
+            offsets = np.concatenate([state.offsets[frames][:, chain.paths[g]] for g in range(groups)])
+            radius = np.concatenate([state.radius[c][frames, g] for g in range(groups)])
         base_r = np.concatenate([glob_r[:, chain.bases[g]] for g in range(groups)])
         base_p = np.concatenate([glob_p[:, chain.bases[g]] for g in range(groups)])
         goal = np.concatenate(
@@ -137,7 +146,7 @@ def _solve_frames(
         elif cold:
             theta0 = chain.standing[group]
         if cold:
-            theta0 = limb_guess(chain, group, base_r, base_p, goal, theta0)
+            theta0 = limb_guess(chain, group, base_r, base_p, goal, theta0, offsets=offsets)
         else:
             theta0 = np.concatenate([state.theta[c][frames - 1, g] for g in range(groups)])
         # the prior pulls a warm-started posture mostly towards its predecessor (least
@@ -158,6 +167,8 @@ def _solve_frames(
             max_iter=max_iter,
             damping=1e-2 if cold else 1e-4,
             toward=toward,
+            offsets=offsets,
+            radius=radius,
             **options,
         )
         rotations = _chain_rotations(state, chain, th, group)
@@ -171,10 +182,12 @@ def _solve_frames(
     state.local[frames] = block
 
 
-def _frame_fk(state: _State, block: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`_pelvis_frame_fk` of the state's joints, compiled unless the backend is numpy."""
+def _frame_fk(state: _State, block: np.ndarray, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_pelvis_frame_fk` of the state's joints in ``frames`` (their postures
+    ``block``), compiled unless the backend is numpy."""
+    offsets = None if state.offsets is None else state.offsets[frames]
     if state.options["backend"] == "numpy":
-        return _pelvis_frame_fk(state.model, block, state.below)
+        return _pelvis_frame_fk(state.model, block, state.below, offsets)
     from synthesis.ik.kernels import pelvis_frame_fk  # heavy: loads numba
 
     skeleton = state.model.skeleton
@@ -182,7 +195,7 @@ def _frame_fk(state: _State, block: np.ndarray) -> tuple[np.ndarray, np.ndarray]
         np.ascontiguousarray(block),
         np.asarray(state.below, dtype=np.int64),
         np.asarray(skeleton.parents, dtype=np.int64),
-        np.ascontiguousarray(skeleton.offsets, dtype=np.float64),
+        np.ascontiguousarray(skeleton.offsets[None] if offsets is None else offsets, dtype=np.float64),
     )
 
 
@@ -280,10 +293,21 @@ def _smooth(state: _State, *, max_iter: int, frame_rate: float) -> None:
     size = min(_median_size(frame_rate), n_frames - 1 + n_frames % 2)  # odd, <= F
     sigma = _SMOOTH_SIGMA * frame_rate
     guide = [
-        gaussian_filter1d(median_filter(th, size=(size, 1, 1), mode="nearest"), sigma, axis=0, mode="nearest")
-        for th in state.theta
+        gaussian_filter1d(_median_in_time(th, size), sigma, axis=0, mode="nearest") for th in state.theta
     ]
     _solve_frames(state, np.arange(len(state.local)), cold=False, max_iter=max_iter, guide=guide)
+
+
+def _median_in_time(theta: np.ndarray, size: int) -> np.ndarray:
+    """Running median over ``size`` frames (axis 0, edges repeated) of every column of
+    ``theta`` (F, ...): ``median_filter(theta, size=(size, 1, ...), mode="nearest")``
+    to the bit, one 1-D filter per column (scipy's 1-D path is several times faster
+    than its n-D one with a flat footprint)."""
+    columns = theta.reshape(len(theta), -1).T
+    out = np.empty_like(columns)
+    for k, column in enumerate(columns):
+        out[k] = median_filter(column, size=size, mode="nearest")
+    return out.T.reshape(theta.shape)
 
 
 def _median_size(frame_rate: float) -> int:
@@ -304,6 +328,7 @@ def solve_in_pelvis_frame(
     repair: float,
     initial: dict[str, np.ndarray] | None = None,
     frame_rate: float = 30.0,
+    offsets: np.ndarray | None = None,
     backend: str = "numba",
 ) -> PostureSolution:
     """Solve every chain over all frames, each posture warm-started from the previous one.
@@ -330,6 +355,9 @@ def solve_in_pelvis_frame(
         Angles of each chain that start every segment (default: the standing guess).
     frame_rate : float, frames/s
         Sets the smoothing pass's window (:data:`_SMOOTH_SIGMA`, in seconds).
+    offsets : array of shape (F, J, 3), optional, file unit
+        Each frame's bone offsets (a file's per-frame translation channels); default the
+        skeleton's rest offsets. The chains' kinematics and sphere radii follow them.
     backend : {"numba", "numpy"}
         The damped least squares's implementation (:func:`solve_postures`).
 
@@ -359,6 +387,8 @@ def solve_in_pelvis_frame(
         iterations=np.zeros(n_frames, dtype=np.int64),
         initial=initial,
         options=dict(tol=tol, prior=prior, backend=backend),
+        offsets=offsets,
+        radius=None if offsets is None else [sphere_radii(model, chain, offsets) for chain in solvers],
     )
     starts = np.arange(0, n_frames, max(1, segment))
     for step in range(max(1, segment)):

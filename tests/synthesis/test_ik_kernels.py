@@ -92,16 +92,82 @@ def test_solve_postures_compiled_matches_numpy_with_a_pull_and_limits(demo_motio
 def test_pelvis_frame_fk_compiled_matches_numpy(bandai_motion):
     model, rotations, _ = _model_and_targets(bandai_motion)
     below = _descendants(model)
-    rot_n, pos_n = _pelvis_frame_fk(model, rotations, below)
     skeleton = model.skeleton
-    rot_c, pos_c = compiled.pelvis_frame_fk(
-        rotations,
-        np.array(below, dtype=np.int64),
-        skeleton.parents.astype(np.int64),
-        skeleton.offsets.astype(np.float64),
-    )
-    np.testing.assert_allclose(rot_c, rot_n, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(pos_c, pos_n, rtol=0, atol=1e-10)
+    rng = np.random.default_rng(5)
+    moved = skeleton.offsets + rng.normal(0, 2.0, (len(rotations),) + skeleton.offsets.shape)
+    # the rest offsets for every frame (1, J, 3), and per-frame ones (F, J, 3)
+    for offsets, reference in ((skeleton.offsets[None], None), (moved, moved)):
+        rot_n, pos_n = _pelvis_frame_fk(model, rotations, below, reference)
+        rot_c, pos_c = compiled.pelvis_frame_fk(
+            rotations,
+            np.array(below, dtype=np.int64),
+            skeleton.parents.astype(np.int64),
+            np.ascontiguousarray(offsets, dtype=np.float64),
+        )
+        np.testing.assert_allclose(rot_c, rot_n, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(pos_c, pos_n, rtol=0, atol=1e-10)
+    rest = _pelvis_frame_fk(model, rotations, below)[1]
+    assert np.abs(pos_n - rest).max() > 1.0  # the per-frame offsets were used
+
+
+def test_solve_postures_compiled_matches_numpy_with_per_posture_bones(bandai_motion):
+    """Per-posture bone offsets and sphere radii (a file's per-frame translations)."""
+    model, rotations, targets = _model_and_targets(bandai_motion)
+    chain, theta0, group, base_r, base_p, goal, fixed = _batch(model, rotations, targets, 0)
+    rng = np.random.default_rng(4)
+    offsets = chain.offsets[group] * rng.uniform(0.9, 1.1, (len(group), 1, 1))
+    radius = chain.radius[group] * rng.uniform(0.9, 1.1, (len(group), 1))
+    options = dict(max_iter=30, tol=0.035, prior=0.5, damping=1e-2, offsets=offsets, radius=radius)
+    args = (chain, theta0, group, base_r, base_p, goal, fixed)
+    theta_n, err_n, its_n = solve_postures(*args, backend="numpy", **options)
+    theta_c, err_c, its_c = solve_postures(*args, backend="numba", **options)
+    np.testing.assert_array_equal(its_c, its_n)
+    np.testing.assert_allclose(theta_c, theta_n, rtol=0, atol=ANGLE_TOL)
+    np.testing.assert_allclose(err_c, err_n, rtol=0, atol=DISTANCE_TOL)
+    at_rest = solve_postures(*args, backend="numba", **{**options, "offsets": None, "radius": None})
+    assert np.abs(at_rest[0] - theta_c).max() > 1e-3  # the bones changed the solution
+
+
+def _unreachable(motion):
+    """The legs' batch with every foot target pushed 5-30 % further from the hip than
+    recorded: mostly out of reach (a re-sampled clip's effectors drifting apart)."""
+    model, rotations, targets = _model_and_targets(motion)
+    chain, theta0, group, base_r, base_p, goal, fixed = _batch(model, rotations, targets, 2)
+    stretch = np.random.default_rng(6).uniform(1.05, 1.3, size=(len(goal), 1, 1))
+    far = base_p[:, None] + (goal - base_p[:, None]) * stretch
+    return chain, theta0, group, base_r, base_p, far, fixed
+
+
+def test_stall_test_compiled_matches_numpy_and_stops_unreachable_postures(bandai_motion):
+    """Goals out of reach never pass the convergence test: the stall test stops them
+    early, in both implementations alike, where the full run ends up anyway."""
+    args = _unreachable(bandai_motion)
+    options = dict(max_iter=60, tol=0.035, prior=0.5, damping=1e-2)
+    theta_n, err_n, its_n = solve_postures(*args, backend="numpy", **options)
+    theta_c, err_c, its_c = solve_postures(*args, backend="numba", **options)
+    np.testing.assert_array_equal(its_c, its_n)
+    np.testing.assert_allclose(theta_c, theta_n, rtol=0, atol=ANGLE_TOL)
+    np.testing.assert_allclose(err_c, err_n, rtol=0, atol=DISTANCE_TOL)
+    theta_0, err_0, its_0 = solve_postures(*args, backend="numba", stall_tol=0.0, **options)
+    assert its_c.mean() < 0.5 * its_0.mean(), (its_c.mean(), its_0.mean())
+    assert err_0.max() > 5.0  # really out of reach (cm)
+    # stopped where the cost had stopped falling: the misses are those of the full run
+    assert np.abs(err_c - err_0).max() < 1e-3 * err_0.max()
+
+
+@pytest.mark.parametrize("chain_index", [0, 1, 2], ids=["torso", "arms", "legs"])
+def test_stall_test_leaves_reachable_postures_alone(bandai_motion, chain_index):
+    model, rotations, targets = _model_and_targets(bandai_motion)
+    args = _batch(model, rotations, targets, chain_index)
+    options = dict(max_iter=30, tol=0.035, prior=0.5, damping=1e-2, backend="numba")
+    theta, err, its = solve_postures(*args, **options)
+    theta_0, err_0, its_0 = solve_postures(*args, stall_tol=0.0, **options)
+    # most postures are solved to the bit alike; the few that crawl along a joint limit
+    # stop a few steps early, within a third of the tolerance (0.035 cm) of the full run
+    changed = np.any(theta != theta_0, axis=1)
+    assert changed.mean() < 0.1
+    assert np.abs(err - err_0).max() < 0.01
+    assert err.mean() <= err_0.mean() + 1e-4 and np.percentile(err, 99) <= np.percentile(err_0, 99) + 1e-3
 
 
 def test_chain_local_rotations_compiled_matches_numpy(bandai_motion):

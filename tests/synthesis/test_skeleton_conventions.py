@@ -35,8 +35,6 @@ from synthesis.skeleton import POSITION_CHANNELS, Motion, Skeleton
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "bvh"
 CMU_FILES = ("cmu_16_15_walk.bvh", "cmu_13_17_boxing.bvh")
-# The IK builds every bone from the rest offsets and writes them into the position channels.
-TRANSLATIONS = "synthesis.ik: per-frame translations of the input in the IK's FK and output"
 
 
 @pytest.fixture(scope="module")
@@ -303,12 +301,19 @@ def test_translation_channels_move_the_joints(motions):
     np.testing.assert_allclose(rebuilt.values, motion.values, atol=1e-9)
 
 
-@pytest.mark.xfail(strict=True, reason=TRANSLATIONS)
 def test_reconstruction_keeps_translation_channels(motions):
     motion = motions["pybvh_synthetic_stretch.bvh"]
     rebuilt, _ = reconstruct(motion)
     columns = _translation_columns(motion)
     np.testing.assert_allclose(rebuilt.values[:, columns], motion.values[:, columns], atol=1e-6)
+
+
+def test_reconstruction_solves_with_the_per_frame_bones(motions):
+    """The IK's kinematics use each frame's translations, not only its output: the
+    stretched shoulder's joints land where the capture has them (they were 4.6 % of the
+    body height away, the worst joint, when the chains were built from rest offsets)."""
+    figures = _figures(motions["pybvh_synthetic_stretch.bvh"])
+    assert figures["children"] <= 1.0 and figures["all"] <= 0.6
 
 
 # --------------------------------------------------------------------------- files
