@@ -24,8 +24,10 @@ stand-in if that module is absent.
 Last, IK inside re-sampling: per Bandai file (``--resample-files``, 4), the per-frame CPU time
 of the same solve (:func:`synthesis.resample.solve_ik_like`) on the capture's own
 trajectories (what ``reconstruct`` solves) and on trajectories the LGB re-sampled from that
-file (what ``resample`` solves), with the number of batched solves of each (the repair
-pass adds one per frame of its longest run). Target: re-sampled within 1.5x of the capture.
+file (what ``resample`` solves), with the LM iterations per frame and the number of batched
+solves of each (the repair pass adds one per frame of its longest run; times: the least of
+3 runs), once without the LM's stall test (the solver before it) and once with it, in the
+same run. Target: re-sampled within 1.5x of the capture.
 
 Run: ``.venv/bin/python bench/bench_ik.py [--baseline-frames 40] [--resample-only]``. Exits 0.
 """
@@ -67,6 +69,7 @@ NAMES = ("head", "hand_l", "hand_r", "elbow_l", "elbow_r", "foot_l", "foot_r")
 # cm/s^2 added to the recording's acceleration (0.025 cm/frame^2 at 30 fps): a still
 # joint's accelerations are noise, which a ratio alone would blow up
 ACCELERATION_FLOOR = 22.5
+REPEATS = 3  # timings of the resample line: the least of this many runs
 
 
 def _demo_motions() -> list[tuple[str, Motion]]:
@@ -288,8 +291,9 @@ def _warm_up() -> None:
 
 
 def bench_resample(files: list) -> None:
-    """Per-frame IK time on a capture's trajectories and on trajectories re-sampled from it."""
-    from synthesis.ik import sweep
+    """Per-frame IK time on a capture's trajectories and on trajectories re-sampled from it,
+    with the LM's stall test (the default) and, in the same run, without it (the before)."""
+    from synthesis.ik import solver, sweep
     from synthesis.mapping import detect_chain_map
     from synthesis.resample import emotion_trajectories, resample_trajectories, solve_ik_like
     from synthesis.trajectories import extract_trajectories
@@ -301,34 +305,51 @@ def bench_resample(files: list) -> None:
         solves[0] += 1
         return solve_frames(*args, **kwargs)
 
+    inputs = []
+    for path in files:
+        motion = read_bvh(path)
+        chain_map = detect_chain_map(motion.skeleton)
+        own = extract_trajectories(motion, chain_map)
+        emotions = emotion_trajectories([motion], chain_maps=[chain_map])
+        new = resample_trajectories(emotions, motion.n_frames, rng=1).trajectories
+        inputs.append((path, motion, chain_map, own, new))
     print("\nIK inside resample: per-frame CPU time on the capture vs on LGB output of it (same length)")
-    print(
-        f"  {'file':<34} {'frames':>6} {'capture ms/fr':>13} {'solves':>6}"
-        f" {'resampled ms/fr':>15} {'solves':>6} {'ratio':>6}"
-    )
-    ratios = []
+    medians = {}
     sweep._solve_frames = counted
+    stall = solver._STALL_TOL
     try:
-        for path in files:
-            motion = read_bvh(path)
-            chain_map = detect_chain_map(motion.skeleton)
-            own = extract_trajectories(motion, chain_map)
-            inputs = emotion_trajectories([motion], chain_maps=[chain_map])
-            new = resample_trajectories(inputs, motion.n_frames, rng=1).trajectories
-            row = []
-            for trajectories in (own, new):
-                solves[0] = 0
-                start = time.process_time()
-                solve_ik_like(trajectories, motion, chain_map)
-                row += [(time.process_time() - start) / motion.n_frames * 1e3, solves[0]]
-            ratios.append(row[2] / row[0])
+        for label, tol in (("without the stall test (before)", 0.0), ("with the stall test", stall)):
+            solver._STALL_TOL = tol
+            print(f"  {label}")
             print(
-                f"  {path.name:<34} {motion.n_frames:>6} {row[0]:>13.3f} {row[1]:>6} {row[2]:>15.3f}"
-                f" {row[3]:>6} {ratios[-1]:>5.2f}x"
+                f"  {'file':<34} {'frames':>6} {'capture ms/fr':>13} {'its/fr':>6} {'solves':>6}"
+                f" {'resampled ms/fr':>15} {'its/fr':>6} {'solves':>6} {'ratio':>6}"
             )
+            ratios = []
+            for path, motion, chain_map, own, new in inputs:
+                row = []
+                for trajectories in (own, new):
+                    seconds = []
+                    for _ in range(REPEATS):  # the least of a few: the load varies
+                        solves[0] = 0
+                        start = time.process_time()
+                        result = solve_ik_like(trajectories, motion, chain_map)
+                        seconds.append(time.process_time() - start)
+                    row += [min(seconds) / motion.n_frames * 1e3, result.iterations.mean(), solves[0]]
+                ratios.append(row[3] / row[0])
+                print(
+                    f"  {path.name:<34} {motion.n_frames:>6} {row[0]:>13.3f} {row[1]:>6.0f} {row[2]:>6}"
+                    f" {row[3]:>15.3f} {row[4]:>6.0f} {row[5]:>6} {ratios[-1]:>5.2f}x"
+                )
+            medians[label] = float(np.median(ratios))
     finally:
         sweep._solve_frames = solve_frames
-    print(f"  median ratio {np.median(ratios):.2f}x (target <= 1.5x); load average {os.getloadavg()[0]:.1f}")
+        solver._STALL_TOL = stall
+    print(
+        "  median ratio "
+        + ", ".join(f"{label}: {value:.2f}x" for label, value in medians.items())
+        + f" (target <= 1.5x); load average {os.getloadavg()[0]:.1f}"
+    )
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -29,9 +29,14 @@ body with one IK controller per chain of Figure 3 (:mod:`synthesis.chains`). Her
   re-solves every frame from its chains' angles smoothed in time (over a fixed span in
   seconds, whatever the frame rate), pulled towards them in the null space of the
   targets, so the redundant angles (clavicles, chest turn, knee swivel) move smoothly.
+  A posture whose targets stay out of reach stops once its cost has stopped falling
+  (:data:`synthesis.ik.solver._STALL_TOL`), instead of using all its iterations.
   ``segment > 1`` instead cuts the recording into runs solved side by side, each
   posture warm-started from the solution of the frame before; it was slower and its
   joins, where a cold start meets a warm-started run, were the main source of jumps.
+- **The file's own bones**: :func:`reconstruct` hands a file's per-frame position
+  channels of the joints below the root to the solver (``translations``): the chains'
+  kinematics, the shoulder spheres' radii and the output's position channels follow them.
 
 Written by hand: scipy's ``least_squares`` solves one small problem per call, a hundred
 times slower here (``bench/bench_ik.py`` measures both), and no maintained numpy/scipy

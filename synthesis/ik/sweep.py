@@ -4,6 +4,7 @@ warm-started from the frame before, and a repair pass for missed frames.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -77,7 +78,9 @@ class PostureSolution:
     angles: dict[str, np.ndarray]
 
 
+@functools.lru_cache(maxsize=64)
 def _spec_paths(chain: ChainSolver) -> list[int]:
+    """Path position of each controlled joint (cached per solver: asked once per batch)."""
     return [int(np.flatnonzero(chain.path_spec == s)[0]) for s in range(len(chain.slices))]
 
 

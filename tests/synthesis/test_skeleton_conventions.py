@@ -7,8 +7,8 @@ joint; the Xia files' hierarchy). The figures pinned here are those
 ``bench/bench_skeletons.py`` prints: joint position error of the IK body model against
 the capture, in percent of the body height.
 
-Tests marked ``xfail(strict=True)`` state goals of issue 11 not met yet (per-frame
-translations through the IK; the Xia-style chest); each reason says why. Once met they
+Tests marked ``xfail(strict=True)`` state goals of issue 11 not met yet (the Xia-style
+file's shoulder); each reason says why. Once met they
 pass, strict makes that a failure, and the marker goes.
 """
 
@@ -259,7 +259,13 @@ def test_joints_with_children_within_3_percent(motions, name):
     assert _figures(motions[name])["children"] <= 3.0
 
 
-@pytest.mark.xfail(strict=True, reason="3.02 %: the chest's turn, which the IK targets do not fix")
+# The worst joint is LeftArm (3.02 %): the recorded spine is an S-curve nearly constant over
+# the walk (LowerBack/Spine bent forward 3-5 deg, Neck -12, Neck1 +14), which the head and
+# shoulder-sphere targets do not fix; the prior spreads the bend over the joints instead,
+# Spine1 lands 1.9 % off and the clavicle's lever adds the rest. Scanning the sphere
+# targets' dead zone (2-8 % of the upper arm) and weight (0.3-0.45) gave 2.92-3.00 %: no
+# margin, and those settings were chosen for the Bandai files' chest-turn flips.
+@pytest.mark.xfail(strict=True, reason="3.02 % at LeftArm: the recorded spine's S-curve, no target fixes it")
 def test_xia_style_joints_with_children_within_3_percent(motions):
     assert _figures(motions["xia_style_synthetic.bvh"])["children"] <= 3.0
 
