@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from synthesis.rotations import AXES, compose_axes, matrix_to_euler
+from synthesis.rotations import AXES, matrix_to_euler
 from synthesis.skeleton import POSITION_CHANNELS, ROTATION_CHANNELS, Motion, Skeleton
 
 __all__ = [
@@ -77,8 +77,33 @@ def local_transforms(motion: Motion) -> tuple[np.ndarray, np.ndarray]:
         else:
             rotations[:, j] = np.eye(3)
     for order, (joints, cols) in by_order.items():
-        rotations[:, joints] = compose_axes(np.deg2rad(values[:, cols]), order)
+        rotations[:, joints] = _compose_columns(np.deg2rad(values[:, cols]), order)
     return rotations, translations
+
+
+def _compose_columns(angles: np.ndarray, order: str) -> np.ndarray:
+    """:func:`~synthesis.rotations.compose_axes` (``R_order[0] @ R_order[1] @ ...`` of the
+    angles (..., n), radians) by updating the product's two affected columns per axis.
+
+    Written out because the generic version's stacked 3 x 3 matrix products on (F, J)
+    matrices were a quarter of a whole IK reconstruction of a 200 fps clip; here each
+    axis is four multiplications and two additions per row, the same sums but for the
+    products' zero terms and their order, so the results agree to rounding (a few 1e-16,
+    ``tests/synthesis/test_kinematics.py`` checks it) at twice the speed.
+    """
+    cos, sin = np.cos(angles), np.sin(angles)
+    out = np.zeros(angles.shape[:-1] + (3, 3))
+    for d in range(3):
+        out[..., d, d] = 1.0
+    for k, axis in enumerate(order):
+        i = AXES.index(axis)
+        j, m = (i + 1) % 3, (i + 2) % 3
+        c, s = cos[..., k, None], sin[..., k, None]
+        col_j, col_m = out[..., :, j].copy(), out[..., :, m].copy()
+        # R @ rot_axis: column j <- c col_j + s col_m, column m <- -s col_j + c col_m
+        out[..., :, j] = col_j * c + col_m * s
+        out[..., :, m] = col_j * -s + col_m * c
+    return out
 
 
 def _accumulate(

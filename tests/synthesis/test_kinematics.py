@@ -151,3 +151,25 @@ def test_empty_motion_has_empty_kinematics(small_bvh_text):
     empty = Motion(skeleton=motion.skeleton, frame_time=0.1, values=np.zeros((0, motion.skeleton.n_channels)))
     assert forward_kinematics(empty).shape == (0, 4, 3)
     assert matrix_to_euler(np.zeros((0, 3, 3)), "XYZ").shape == (0, 3)
+
+
+@pytest.mark.parametrize("order", ["ZXY", "ZYX", "XYZ", "YXZ", "ZX", "Y"])
+def test_local_transforms_composition_matches_compose_axes(order):
+    """The column-update composition of ``local_transforms`` against the generic one."""
+    from synthesis.kinematics import _compose_columns
+    from synthesis.rotations import compose_axes
+
+    angles = np.random.default_rng(2).uniform(-4.0, 4.0, (300, 7, len(order)))
+    np.testing.assert_allclose(
+        _compose_columns(angles, order), compose_axes(angles, order), rtol=0, atol=1e-15
+    )
+
+
+def test_global_from_local_is_global_transforms(bandai_motions):
+    from synthesis.kinematics import global_from_local
+
+    motion = bandai_motions["dataset-1_bye_angry_001.bvh"]
+    rot, pos = global_from_local(motion.skeleton, *local_transforms(motion))
+    rot_ref, pos_ref = global_transforms(motion)
+    np.testing.assert_array_equal(rot, rot_ref)
+    np.testing.assert_array_equal(pos, pos_ref)
