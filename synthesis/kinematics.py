@@ -14,13 +14,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from synthesis.rotations import AXES, compose_axes, matrix_to_euler
+from synthesis.rotations import AXES, matrix_to_euler
 from synthesis.skeleton import POSITION_CHANNELS, ROTATION_CHANNELS, Motion, Skeleton
 
 __all__ = [
     "rotation_orders",
     "local_transforms",
     "global_transforms",
+    "global_from_local",
     "forward_kinematics",
     "end_site_positions",
     "body_height",
@@ -61,17 +62,48 @@ def local_transforms(motion: Motion) -> tuple[np.ndarray, np.ndarray]:
     rotations = np.empty((n_frames, n_joints, 3, 3))
     translations = np.broadcast_to(skeleton.offsets, (n_frames, n_joints, 3)).copy()
     values = motion.values
+    # joints grouped by Euler order: one batched composition per order, not one per joint
+    # (the per-joint numpy calls were most of the time of a whole IK reconstruction)
+    by_order: dict[str, tuple[list[int], list[list[int]]]] = {}
     for j, columns in enumerate(_channel_columns(skeleton)):
         for axis, name in enumerate(POSITION_CHANNELS):
             if name in columns:
                 translations[:, j, axis] = values[:, columns[name]]
         rot = [(name[0], columns[name]) for name in skeleton.channels[j] if name in ROTATION_CHANNELS]
         if rot:
-            angles = np.deg2rad(values[:, [col for _, col in rot]])
-            rotations[:, j] = compose_axes(angles, "".join(axis for axis, _ in rot))
+            joints, cols = by_order.setdefault("".join(axis for axis, _ in rot), ([], []))
+            joints.append(j)
+            cols.append([col for _, col in rot])
         else:
             rotations[:, j] = np.eye(3)
+    for order, (joints, cols) in by_order.items():
+        rotations[:, joints] = _compose_columns(np.deg2rad(values[:, cols]), order)
     return rotations, translations
+
+
+def _compose_columns(angles: np.ndarray, order: str) -> np.ndarray:
+    """:func:`~synthesis.rotations.compose_axes` (``R_order[0] @ R_order[1] @ ...`` of the
+    angles (..., n), radians) by updating the product's two affected columns per axis.
+
+    Written out because the generic version's stacked 3 x 3 matrix products on (F, J)
+    matrices were a quarter of a whole IK reconstruction of a 200 fps clip; here each
+    axis is four multiplications and two additions per row, the same sums but for the
+    products' zero terms and their order, so the results agree to rounding (a few 1e-16,
+    ``tests/synthesis/test_kinematics.py`` checks it) at twice the speed.
+    """
+    cos, sin = np.cos(angles), np.sin(angles)
+    out = np.zeros(angles.shape[:-1] + (3, 3))
+    for d in range(3):
+        out[..., d, d] = 1.0
+    for k, axis in enumerate(order):
+        i = AXES.index(axis)
+        j, m = (i + 1) % 3, (i + 2) % 3
+        c, s = cos[..., k, None], sin[..., k, None]
+        col_j, col_m = out[..., :, j].copy(), out[..., :, m].copy()
+        # R @ rot_axis: column j <- c col_j + s col_m, column m <- -s col_j + c col_m
+        out[..., :, j] = col_j * c + col_m * s
+        out[..., :, m] = col_j * -s + col_m * c
+    return out
 
 
 def _accumulate(
@@ -89,6 +121,15 @@ def _accumulate(
                 "fab,fb->fa", global_rot[:, parent], translations[:, j]
             )
     return global_rot, global_pos
+
+
+def global_from_local(
+    skeleton: Skeleton, rotations: np.ndarray, translations: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """World rotations (F, J, 3, 3) and positions (F, J, 3) from the local transforms that
+    :func:`local_transforms` returns (so a caller that has them does not read the channels
+    twice); :func:`global_transforms` is ``global_from_local(skeleton, *local_transforms(m))``."""
+    return _accumulate(skeleton, rotations, translations)
 
 
 def global_transforms(motion: Motion) -> tuple[np.ndarray, np.ndarray]:

@@ -7,8 +7,8 @@ joint; the Xia files' hierarchy). The figures pinned here are those
 ``bench/bench_skeletons.py`` prints: joint position error of the IK body model against
 the capture, in percent of the body height.
 
-Tests marked ``xfail(strict=True)`` state goals of issue 11 not met yet (per-frame
-translations through the IK; the Xia-style chest); each reason says why. Once met they
+Tests marked ``xfail(strict=True)`` state goals of issue 11 not met yet (the Xia-style
+file's shoulder); each reason says why. Once met they
 pass, strict makes that a failure, and the marker goes.
 """
 
@@ -35,8 +35,6 @@ from synthesis.skeleton import POSITION_CHANNELS, Motion, Skeleton
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "bvh"
 CMU_FILES = ("cmu_16_15_walk.bvh", "cmu_13_17_boxing.bvh")
-# The IK builds every bone from the rest offsets and writes them into the position channels.
-TRANSLATIONS = "synthesis.ik: per-frame translations of the input in the IK's FK and output"
 
 
 @pytest.fixture(scope="module")
@@ -261,7 +259,13 @@ def test_joints_with_children_within_3_percent(motions, name):
     assert _figures(motions[name])["children"] <= 3.0
 
 
-@pytest.mark.xfail(strict=True, reason="3.02 %: the chest's turn, which the IK targets do not fix")
+# The worst joint is LeftArm (3.02 %): the recorded spine is an S-curve nearly constant over
+# the walk (LowerBack/Spine bent forward 3-5 deg, Neck -12, Neck1 +14), which the head and
+# shoulder-sphere targets do not fix; the prior spreads the bend over the joints instead,
+# Spine1 lands 1.9 % off and the clavicle's lever adds the rest. Scanning the sphere
+# targets' dead zone (2-8 % of the upper arm) and weight (0.3-0.45) gave 2.92-3.00 %: no
+# margin, and those settings were chosen for the Bandai files' chest-turn flips.
+@pytest.mark.xfail(strict=True, reason="3.02 % at LeftArm: the recorded spine's S-curve, no target fixes it")
 def test_xia_style_joints_with_children_within_3_percent(motions):
     assert _figures(motions["xia_style_synthetic.bvh"])["children"] <= 3.0
 
@@ -303,12 +307,19 @@ def test_translation_channels_move_the_joints(motions):
     np.testing.assert_allclose(rebuilt.values, motion.values, atol=1e-9)
 
 
-@pytest.mark.xfail(strict=True, reason=TRANSLATIONS)
 def test_reconstruction_keeps_translation_channels(motions):
     motion = motions["pybvh_synthetic_stretch.bvh"]
     rebuilt, _ = reconstruct(motion)
     columns = _translation_columns(motion)
     np.testing.assert_allclose(rebuilt.values[:, columns], motion.values[:, columns], atol=1e-6)
+
+
+def test_reconstruction_solves_with_the_per_frame_bones(motions):
+    """The IK's kinematics use each frame's translations, not only its output: the
+    stretched shoulder's joints land where the capture has them (they were 4.6 % of the
+    body height away, the worst joint, when the chains were built from rest offsets)."""
+    figures = _figures(motions["pybvh_synthetic_stretch.bvh"])
+    assert figures["children"] <= 1.0 and figures["all"] <= 0.6
 
 
 # --------------------------------------------------------------------------- files
