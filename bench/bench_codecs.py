@@ -1,20 +1,28 @@
-"""Codecs for stimulus clips: OpenCV's VP8 against PyAV's H.264, VP9 and VP8 on identical frames.
+"""Codecs for stimulus clips: the tuned PyAV settings against the previous ones, on identical frames.
 
 The frames are the demo actor's walk (looped to 10 s, 200 fps capture), drawn once as a stick
 figure at 640x480 and 30 fps and kept in memory, so every encoder gets the same pictures.
-For each codec it prints encode frames per CPU second (one encoder thread; the BGR to I420
-conversion included), file size, and PSNR (dB, mean over frames) of the file decoded by
-PyAV against the drawn frames. The baseline, OpenCV's ``VideoWriter`` with ``VP80`` (the
-previous encoder), runs in the same process. Then the whole production path,
-``render_stick`` (resample, draw, encode both renditions, read both back), against drawing
-alone, in frames per CPU second, with the target of 300 frames/s for render + encode.
+Printed, all in the same run (the machine is shared: compare within a run, never across):
 
-Run: ``.venv/bin/python bench/bench_codecs.py [--seconds 10] [--repeat 2]``. Exits 0.
+* per codec, the previous settings (:data:`BASELINE`, the baseline) and the current ones
+  (:data:`synthesis.codecs.CODECS`): encode frames per CPU second (one encoder thread, the
+  frames fed through :func:`synthesis.codecs.open_encoders`, BGR to I420 included), file size,
+  and PSNR (dB, mean over frames, BGR) of the file decoded by PyAV against the drawn frames;
+  OpenCV's ``VideoWriter`` VP8 (the encoder before PyAV) as a further reference;
+* the frame feed (BGR to I420 into an encoder frame) as it was (fresh arrays per frame) and as
+  it is (buffers reused);
+* the production path, ``render_stick`` (resample, draw, encode MP4 and WebM, read both back,
+  checksum), and where its milliseconds per frame go, against the target of 300 frames/s;
+* with ``--sweep``, every option set tried for each codec (:data:`SWEEP`), against the
+  previous settings in the same run.
+
+Run: ``.venv/bin/python bench/bench_codecs.py [--seconds 10] [--repeat 3] [--sweep]``. Exits 0.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import sys
 import tempfile
@@ -31,17 +39,99 @@ sys.path.insert(0, str(ROOT / "bench"))
 from bench_render import demo_figure  # noqa: E402
 
 from synthesis.camera import Camera  # noqa: E402
-from synthesis.codecs import CODECS, open_encoders  # noqa: E402
+from synthesis.codecs import CODECS, EncoderSettings, open_encoders  # noqa: E402
 from synthesis.render import RenderStyle, render_stick, resample_to_video, stick_frames  # noqa: E402
 
+# The settings before this tuning (commit 9abaf22), kept as the baseline.
+BASELINE = {
+    "h264": dataclasses.replace(
+        CODECS["h264"],
+        options={"preset": "veryfast", "tune": "animation", "crf": "23", "profile": "main", "level": "3.1"},
+    ),
+    "vp9": dataclasses.replace(
+        CODECS["vp9"], options={"deadline": "realtime", "cpu-used": "8", "crf": "32", "b": "0", "row-mt": "1"}
+    ),
+    "vp8": dataclasses.replace(
+        CODECS["vp8"], options={"deadline": "realtime", "cpu-used": "8", "crf": "10", "b": "1M"}
+    ),
+}
 
-def _cpu(fn, repeat: int):
-    best = np.inf
+
+def _with(codec: str, **options: str) -> EncoderSettings:
+    merged = {**BASELINE[codec].options, **options}
+    return dataclasses.replace(BASELINE[codec], options={k: v for k, v in merged.items() if v is not None})
+
+
+_VF = "bframes=0:subme=1:me=dia"  # veryfast without B-frames, one sub-pixel pass, diamond search
+_VF5 = _VF + ":rc-lookahead=5"
+_SF = "mbtree=1:rc-lookahead=10:bframes=0"  # superfast with MB-tree back
+_S9 = {"cpu-used": None, "speed": "9", "lag-in-frames": "0"}
+_UF = "cabac=1:deblock=0,0:mbtree=1:rc-lookahead=10"  # ultrafast with CABAC, deblocking, MB-tree back
+SWEEP = {
+    "h264": [
+        ("veryfast", _with("h264", tune=None)),
+        ("veryfast anim bframes=0", _with("h264", **{"x264-params": "bframes=0"})),
+        ("veryfast bf=0 subme=1 me=dia", _with("h264", tune=None, **{"x264-params": _VF})),
+        ("veryfast bf=0 subme=1 me=dia crf=21", _with("h264", crf="21", tune=None, **{"x264-params": _VF})),
+        (
+            "veryfast bf=0 subme=1 me=dia la=5 crf=21",
+            _with("h264", crf="21", tune=None, **{"x264-params": _VF5}),
+        ),
+        (
+            "veryfast bf=0 subme=1 me=dia la=5 crf=22",
+            _with("h264", crf="22", tune=None, **{"x264-params": _VF5}),
+        ),
+        ("veryfast zerolatency", _with("h264", tune="zerolatency")),
+        ("superfast", _with("h264", preset="superfast", tune=None)),
+        ("superfast zerolatency", _with("h264", preset="superfast", tune="zerolatency")),
+        ("superfast mbtree la=10 bf=0", _with("h264", preset="superfast", tune=None, **{"x264-params": _SF})),
+        (
+            "superfast mbtree la=10 bf=0 crf=21",
+            _with("h264", preset="superfast", crf="21", tune=None, **{"x264-params": _SF}),
+        ),
+        ("superfast anim mbtree la=10 bf=0", _with("h264", preset="superfast", **{"x264-params": _SF})),
+        ("ultrafast", _with("h264", preset="ultrafast", tune=None)),
+        (
+            "ultrafast +cabac,deblock,mbtree la=10",
+            _with("h264", preset="ultrafast", tune=None, **{"x264-params": _UF}),
+        ),
+        (
+            "ultrafast +cabac,deblock,mbtree aq=1 crf=20",
+            _with("h264", preset="ultrafast", crf="20", tune=None, **{"x264-params": _UF + ":aq-mode=1"}),
+        ),
+    ],
+    "vp9": [
+        ("lag-in-frames=0", _with("vp9", **{"lag-in-frames": "0"})),
+        ("lag0 speed=9 (cpu-used's alias)", _with("vp9", **_S9)),
+        ("lag0 speed=9 crf=34", _with("vp9", crf="34", **_S9)),
+        ("lag0 speed=9 tile-columns=0", _with("vp9", **_S9, **{"tile-columns": "0"})),
+        ("lag0 tile-columns=0", _with("vp9", **{"lag-in-frames": "0", "tile-columns": "0"})),
+        ("lag0 error-resilient", _with("vp9", **{"lag-in-frames": "0", "error-resilient": "1"})),
+        ("aq-mode=3 (cyclic)", _with("vp9", **{"aq-mode": "3"})),
+        ("tune-content=screen", _with("vp9", **{"tune-content": "screen"})),
+        ("cpu-used=7", _with("vp9", **{"cpu-used": "7"})),
+        ("crf=36", _with("vp9", crf="36")),
+        ("lag0 CBR 500k", _with("vp9", crf=None, b="500k", **{"lag-in-frames": "0"})),
+    ],
+    "vp8": [
+        ("cpu-used=16", _with("vp8", **{"cpu-used": "16"})),
+        ("cpu-used=16 lag0", _with("vp8", **{"cpu-used": "16", "lag-in-frames": "0"})),
+        ("cpu-used=16 lag0 crf=20", _with("vp8", crf="20", **{"cpu-used": "16", "lag-in-frames": "0"})),
+        ("cpu-used=16 screen-content", _with("vp8", **{"cpu-used": "16", "screen-content-mode": "1"})),
+    ],
+}
+
+
+def _best_cpu(tasks: dict, repeat: int) -> dict:
+    """Best CPU seconds of each task over ``repeat`` rounds, the tasks interleaved in each
+    round (other jobs on the machine then disturb every task alike)."""
+    best = dict.fromkeys(tasks, np.inf)
     for _ in range(repeat):
-        start = time.process_time()
-        result = fn()
-        best = min(best, time.process_time() - start)
-    return result, best
+        for name, fn in tasks.items():
+            start = time.process_time()
+            fn()
+            best[name] = min(best[name], time.process_time() - start)
+    return best
 
 
 def _opencv_vp8(frames: list[np.ndarray], path: Path) -> None:
@@ -54,12 +144,28 @@ def _opencv_vp8(frames: list[np.ndarray], path: Path) -> None:
     writer.release()
 
 
-def _pyav(frames: list[np.ndarray], path: Path, codec: str) -> None:
-    height, width = frames[0].shape[:2]
-    with open_encoders({"x": (path, CODECS[codec])}, fps=30.0, width=width, height=height) as encoders:
+def _encode(frames, targets: dict[str, tuple[Path, EncoderSettings]], size=(640, 480)) -> None:
+    with open_encoders(targets, fps=30.0, width=size[0], height=size[1]) as encoders:
         for frame in frames:
             encoders.write(frame)
         encoders.finish()
+
+
+def _old_feed(frames: list[np.ndarray]) -> None:
+    """The previous frame feed: a fresh I420 array and a fresh encoder frame per frame."""
+    import av
+
+    for bgr in frames:
+        frame = av.VideoFrame.from_ndarray(cv2.cvtColor(bgr, cv2.COLOR_BGR2YUV_I420), format="yuv420p")
+        frame.color_range, frame.colorspace = 1, 6
+
+
+def _new_feed(frames: list[np.ndarray]) -> None:
+    """The current feed without an encoder: :class:`synthesis.codecs._Encoders` with no target."""
+    height, width = frames[0].shape[:2]
+    with open_encoders({}, fps=30.0, width=width, height=height) as encoders:
+        for frame in frames:
+            encoders.write(frame)
 
 
 def _psnr(frames: list[np.ndarray], path: Path) -> tuple[float, int]:
@@ -72,10 +178,23 @@ def _psnr(frames: list[np.ndarray], path: Path) -> tuple[float, int]:
     return float(np.mean(scores)), len(scores)
 
 
+def _table(frames, runs: dict[str, tuple[Path, object]], repeat: int) -> dict[str, float]:
+    seconds = _best_cpu({label: (lambda fn=fn, p=p: fn(p)) for label, (p, fn) in runs.items()}, repeat)
+    n = len(frames)
+    for label, (path, _) in runs.items():
+        psnr, decoded = _psnr(frames, path)
+        print(
+            f"  {label:<44} {n / seconds[label]:>8,.0f} {seconds[label] / n * 1e3:>6.2f} "
+            f"{path.stat().st_size / 1e3:>8,.0f} {psnr:>8.2f} {decoded:>6}"
+        )
+    return seconds
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=10.0, help="clip length (10)")
-    parser.add_argument("--repeat", type=int, default=2, help="runs per task, best kept (2)")
+    parser.add_argument("--repeat", type=int, default=3, help="rounds, best kept (3)")
+    parser.add_argument("--sweep", action="store_true", help="also every option set of SWEEP")
     args = parser.parse_args(argv)
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     cv2.setNumThreads(1)
@@ -83,56 +202,115 @@ def main(argv: list[str] | None = None) -> int:
     video = resample_to_video(capture, fps=200.0)
     style = RenderStyle()
     cam = Camera.fit(capture)
-    frames, draw = _cpu(lambda: list(stick_frames(video, parents, cam, style=style, head=head)), args.repeat)
+    frames = list(stick_frames(video, parents, cam, style=style, head=head))
     n = len(frames)
-    print(
-        f"{n} frames of {style.width}x{style.height} at 30 fps (stick figure, demo walk); "
-        f"drawing alone {n / draw:,.0f} frames/CPU-s"
+    draw = _best_cpu(
+        {
+            "drawing, streamed, one reused array": lambda: sum(
+                1 for _ in stick_frames(video, parents, cam, style=style, head=head, reuse=True)
+            ),
+            "drawing, streamed, a new array per frame": lambda: sum(
+                1 for _ in stick_frames(video, parents, cam, style=style, head=head)
+            ),
+            "drawing, all 300 frames kept (a list)": lambda: list(
+                stick_frames(video, parents, cam, style=style, head=head)
+            ),
+            "frame feed before (fresh arrays)": lambda: _old_feed(frames),
+            "frame feed now (reused buffers)": lambda: _new_feed(frames),
+        },
+        args.repeat,
     )
-    print(f"  {'encoder':<34} {'frames/CPU-s':>12} {'size kB':>8} {'PSNR dB':>8} {'frames':>7}")
+    print(f"{n} frames of {style.width}x{style.height} at 30 fps (stick figure, demo walk), load {_load()}")
+    for label, seconds in draw.items():
+        print(f"  {label:<44} {n / seconds:>8,.0f} frames/CPU-s {seconds / n * 1e3:>6.2f} ms/frame")
+    header = f"  {'encoder':<44} {'frames/CPU-s':>8} {'ms':>6} {'size kB':>8} {'PSNR dB':>8} {'frames':>6}"
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        runs = [("OpenCV VP8 (baseline)", "opencv.webm", lambda p: _opencv_vp8(frames, p))]
-        for codec, label in (
-            ("h264", "PyAV H.264 Main@3.1 veryfast/anim"),
-            ("vp9", "PyAV VP9 realtime cpu-used=8"),
-            ("vp8", "PyAV VP8 realtime cpu-used=8"),
-        ):
+        print(f"\nencoders, previous settings (baseline) against current, load {_load()}\n{header}")
+        runs = {"OpenCV VP8 (before PyAV)": (tmp / "opencv.webm", lambda p: _opencv_vp8(frames, p))}
+        for codec in ("h264", "vp9", "vp8"):
             ext = CODECS[codec].container
-            runs.append((label, f"{codec}.{ext}", lambda p, c=codec: _pyav(frames, p, c)))
-        for label, name, fn in runs:
-            path = tmp / name
-            _, seconds = _cpu(lambda fn=fn, path=path: fn(path), args.repeat)
-            psnr, decoded = _psnr(frames, path)
-            print(
-                f"  {label:<34} {n / seconds:>12,.0f} {path.stat().st_size / 1e3:>8,.0f} "
-                f"{psnr:>8.2f} {decoded:>7}"
+            for tag, settings in (("previous", BASELINE[codec]), ("current", CODECS[codec])):
+                label = f"{codec} {tag}: {_describe(settings)}"
+                runs[label] = (
+                    tmp / f"{codec}-{tag}.{ext}",
+                    lambda p, s=settings: _encode(frames, {"x": (p, s)}),
+                )
+        encode = _table(frames, runs, args.repeat)
+        if args.sweep:
+            for codec, sets in SWEEP.items():
+                print(f"\nsweep: {codec}, each option set against the previous settings, load {_load()}")
+                print(header)
+                ext = CODECS[codec].container
+                sweep = {f"previous: {_describe(BASELINE[codec])}": BASELINE[codec], **dict(sets)}
+                _table(
+                    frames,
+                    {
+                        label: (tmp / f"sweep-{i}.{ext}", lambda p, s=s: _encode(frames, {"x": (p, s)}))
+                        for i, (label, s) in enumerate(sweep.items())
+                    },
+                    args.repeat,
+                )
+
+        def render(webm: str):
+            return lambda: render_stick(
+                capture,
+                parents,
+                tmp / "clip.webm",
+                fps=200.0,
+                head=head,
+                camera=cam,
+                mp4=True,
+                webm_codec=webm,
             )
-        for mp4, webm, label in (
-            (True, "vp9", "MP4 + WebM VP9 (default)"),
-            (False, "vp9", "WebM VP9 only"),
-            (True, "vp8", "MP4 + WebM VP8"),
-        ):
-            _, seconds = _cpu(
-                lambda mp4=mp4, webm=webm: render_stick(
-                    capture,
-                    parents,
-                    tmp / "clip.webm",
-                    fps=200.0,
-                    head=head,
-                    camera=cam,
-                    mp4=mp4,
-                    webm_codec=webm,
+
+        def draw_and_encode(settings: dict[str, EncoderSettings]):
+            return lambda: _encode(
+                stick_frames(video, parents, cam, style=style, head=head, reuse=True),
+                {k: (tmp / f"both.{s.container}", s) for k, s in settings.items()},
+            )
+
+        pipeline = _best_cpu(
+            {
+                "draw + MP4 + WebM VP9, previous settings": draw_and_encode(
+                    {"h264": BASELINE["h264"], "vp9": BASELINE["vp9"]}
                 ),
-                args.repeat,
-            )
-            print(f"render_stick + encode, {label:<26} {n / seconds:>7,.0f} frames/CPU-s (target >= 300)")
-        start = time.process_time()
-        render_stick(
-            capture, parents, tmp / "h264.webm", fps=200.0, head=head, camera=cam, mp4=True, webm_codec="vp9"
+                "draw + MP4 + WebM VP9, current settings": draw_and_encode(
+                    {"h264": CODECS["h264"], "vp9": CODECS["vp9"]}
+                ),
+                "render_stick, MP4 + WebM VP9 (default)": render("vp9"),
+                "render_stick, MP4 + WebM VP8": render("vp8"),
+            },
+            args.repeat,
         )
-        print(f"(one more default render: {n / (time.process_time() - start):,.0f} frames/CPU-s)")
+        print(f"\nrender + encode both renditions (target >= 300 frames/CPU-s), load {_load()}")
+        for label, seconds in pipeline.items():
+            print(f"  {label:<44} {n / seconds:>8,.0f} frames/CPU-s {seconds / n * 1e3:>6.2f} ms/frame")
+        total = pipeline["render_stick, MP4 + WebM VP9 (default)"] / n * 1e3
+        parts = {
+            "drawing": draw["drawing, streamed, one reused array"] / n * 1e3,
+            "BGR -> I420 into the encoder frame": draw["frame feed now (reused buffers)"] / n * 1e3,
+        }
+        for codec in ("h264", "vp9"):
+            label = next(k for k in encode if k.startswith(f"{codec} current"))
+            parts[f"{codec} encoder (its run minus the feed)"] = (
+                encode[label] / n * 1e3 - parts["BGR -> I420 into the encoder frame"]
+            )
+        parts["rest: resample, open/close, read-back, SHA-256"] = total - sum(parts.values())
+        print(f"  where render_stick's {total:.2f} ms per frame go (the 300 target allows 3.33):")
+        for label, ms in parts.items():
+            print(f"    {label:<46} {ms:>6.2f} ms")
     return 0
+
+
+def _describe(settings: EncoderSettings) -> str:
+    o = settings.options
+    keys = ("preset", "tune", "crf", "b", "cpu-used", "lag-in-frames", "x264-params")
+    return " ".join(f"{k}={o[k]}" for k in keys if k in o and not (k == "b" and o[k] == "0"))
+
+
+def _load() -> str:
+    return "/".join(f"{x:.1f}" for x in os.getloadavg())
 
 
 if __name__ == "__main__":

@@ -13,14 +13,21 @@ speed, size and PSNR of each against OpenCV's VP8 on identical frames).
   the Android CDD requires to decode Baseline and which all decode Main); it is what
   Apple's HLS guidelines list for the widest reach. High would save a few per cent and
   is not needed at this size; level 3.1 covers up to 1280x720 at 30 fps, so a larger
-  study size still fits. x264 ``preset=veryfast`` with ``tune=animation`` (made for flat
-  areas and sharp edges: stronger deblocking, more reference frames, less psycho-visual
-  noise on the lines), ``crf=23``; one thread per encoder, since a render worker is one
-  process per core.
-* **WebM**, VP9 by default (``deadline=realtime``, ``cpu-used=8``, constant quality
-  ``crf=32``): on these clips about 45 % smaller than VP8 at the same PSNR and as fast
-  with libvpx's realtime mode; VP8 (``cpu-used=8``, ``crf=10``, a 1 Mbit/s cap) stays
-  available for old WebM players.
+  study size still fits. x264 ``preset=veryfast``, ``crf=21``, with ``bframes=0``,
+  ``subme=1``, ``me=dia`` and ``rc-lookahead=5``: on these clips (a static stage, a few
+  thin lines moving a few pixels a frame) B-frames, sub-pixel refinement beyond one pass
+  and the hexagon search buy about nothing, while MB-tree, which the lookahead feeds,
+  is what keeps the static stage cheap (about half the size of ``superfast``, which turns
+  it off). Against the previous ``veryfast``/``tune=animation``/``crf=23``: 1.6x the
+  encoding speed, the same PSNR (39.8 dB), a file about 18 % larger. One thread per
+  encoder, since a render worker is one process per core.
+* **WebM**, VP9 by default (``deadline=realtime``, speed 9, constant quality ``crf=32``,
+  ``lag-in-frames=0``): on these clips about 40 % smaller than VP8 at the same PSNR.
+  Speed 9 is set with FFmpeg's ``speed`` alias of ``cpu-used``, whose own range stops at 8
+  in this build; it is 15-20 % faster than 8 for a file about 12 % larger. No lag: the
+  realtime mode makes no alternate reference frames, so buffered frames only cost time.
+  VP8 (``cpu-used=16``, its fastest realtime speed, ``crf=10``, a 1 Mbit/s cap, no lag)
+  stays available for old WebM players.
 * Colour: frames are drawn in BGR and converted once per frame to I420 with OpenCV
   (BT.601, limited range; faster than swscale and shared by every encoder); the streams
   are tagged BT.601 / limited range (smpte170m), so players do not guess.
@@ -71,7 +78,13 @@ CODECS = {
         codec="h264",
         library="libx264",
         container="mp4",
-        options={"preset": "veryfast", "tune": "animation", "crf": "23", "profile": "main", "level": "3.1"},
+        options={
+            "preset": "veryfast",
+            "crf": "21",
+            "x264-params": "bframes=0:subme=1:me=dia:rc-lookahead=5",
+            "profile": "main",
+            "level": "3.1",
+        },
         container_options={"movflags": "+faststart"},
         mime_type='video/mp4; codecs="avc1.4D401F"',
     ),
@@ -79,14 +92,21 @@ CODECS = {
         codec="vp9",
         library="libvpx-vp9",
         container="webm",
-        options={"deadline": "realtime", "cpu-used": "8", "crf": "32", "b": "0", "row-mt": "1"},
+        options={
+            "deadline": "realtime",
+            "speed": "9",
+            "crf": "32",
+            "b": "0",
+            "lag-in-frames": "0",
+            "row-mt": "1",
+        },
         mime_type='video/webm; codecs="vp9"',
     ),
     "vp8": EncoderSettings(
         codec="vp8",
         library="libvpx",
         container="webm",
-        options={"deadline": "realtime", "cpu-used": "8", "crf": "10", "b": "1M"},
+        options={"deadline": "realtime", "cpu-used": "16", "crf": "10", "b": "1M", "lag-in-frames": "0"},
         mime_type='video/webm; codecs="vp8"',
     ),
 }
@@ -139,19 +159,51 @@ class _Encoders:
                 context.thread_count = threads
                 context.color_range = 1  # MPEG / limited range
                 context.colorspace = context.color_primaries = context.color_trc = 6  # smpte170m
+                context.open()
+                # FFmpeg hands back the options no encoder took, and PyAV drops them
+                # silently: a misspelt or out-of-build option would change nothing unseen.
+                unknown = dict(context.options)
+                if unknown:
+                    raise ValueError(f"{settings.library} does not know the options {unknown}")
             except Exception:
                 container.close()
                 raise
             self._outputs.append((kind, container, stream))
         self.width, self.height = width, height
+        # One I420 buffer and one frame for the whole clip, refilled in place: a fresh
+        # 0.46 MB array from cvtColor and a fresh AVFrame per frame cost 1.0 ms a frame in
+        # allocation and first-touch page faults, against 0.2 ms for the conversion itself
+        # (bench/bench_codecs.py, "frame feed"). Both encoders copy a frame into their own
+        # buffers before ``encode`` returns (x264's and libvpx's input copies), so the next
+        # frame may overwrite it; the tests decode every frame back against what was drawn.
+        self._i420 = np.empty((height * 3 // 2, width), dtype=np.uint8)
+        self._frame = av.VideoFrame(width, height, "yuv420p")
+        self._frame.color_range = 1
+        self._frame.colorspace = 6
+        quarter = (height // 2) * (width // 2)
+        chroma = self._i420[height:].reshape(-1)
+        self._copies = [(self._plane(0, height, width), self._i420[:height])] + [
+            (
+                self._plane(i, height // 2, width // 2),
+                chroma[k * quarter : (k + 1) * quarter].reshape(height // 2, -1),
+            )
+            for i, k in ((1, 0), (2, 1))
+        ]
+
+    def _plane(self, index: int, rows: int, cols: int) -> np.ndarray:
+        """A writable view (rows, cols) of one plane of the reused frame (its rows may be padded)."""
+        plane = self._frame.planes[index]
+        return np.frombuffer(plane, dtype=np.uint8).reshape(rows, plane.line_size)[:, :cols]
 
     def write(self, bgr: np.ndarray) -> None:
         """Encode one BGR frame (H, W, 3) into every rendition."""
         import cv2
 
-        frame = self._av.VideoFrame.from_ndarray(cv2.cvtColor(bgr, cv2.COLOR_BGR2YUV_I420), format="yuv420p")
-        frame.color_range = 1
-        frame.colorspace = 6
+        cv2.cvtColor(bgr, cv2.COLOR_BGR2YUV_I420, dst=self._i420)
+        for plane, source in self._copies:
+            plane[...] = source
+        frame = self._frame
+        frame.pts = None  # each stream numbers its frames, as for a fresh frame
         for _, container, stream in self._outputs:
             for packet in stream.encode(frame):
                 container.mux(packet)

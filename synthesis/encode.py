@@ -216,7 +216,8 @@ def write_video(
     ----------
     frames : iterable of uint8 arrays of shape (H, W, 3), BGR
         Consumed once, so a generator streams without holding the clip in memory.
-        H and W must be even.
+        H and W must be even. Each frame is encoded before the next is asked for, so a
+        generator may yield one array overwritten every time.
     path : path-like ending in .webm
         The WebM rendition; the MP4 one goes beside it with the suffix ``.mp4``.
     fps : float, frames per second
@@ -281,14 +282,18 @@ def write_video(
         streams = {kind: (parts[kind], settings) for kind, (_, settings) in targets.items()}
         with open_encoders(streams, fps=fps, width=shape[1], height=shape[0], threads=threads) as encoders:
             encoders.write(frame)
-            poster_frame, n_written = frame, 1
+            # A copy: a renderer may draw the next frame into the same array (``reuse``).
+            poster_frame = frame.copy() if poster is not None and poster_index <= 0 else None
+            n_written = 1
             for frame in frames:
                 _check_frame(frame, shape, n_written)
                 encoders.write(frame)
-                if n_written <= poster_index:
-                    poster_frame = frame
+                if poster is not None and n_written == poster_index:
+                    poster_frame = frame.copy()
                 n_written += 1
             encoders.finish()
+        if poster_frame is None:
+            poster_frame = frame  # past the end: the last frame, still intact
         files = {}
         for kind, (final, settings) in targets.items():
             info = _demux_info(parts[kind])

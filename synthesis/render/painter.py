@@ -43,13 +43,31 @@ class Painter:
         up = self.camera.up
         return points - ((points @ up) - self.camera.floor)[..., None] * up
 
-    def blank(self) -> np.ndarray:
-        return self.background.copy()
+    def blank(self, out: np.ndarray | None = None) -> np.ndarray:
+        """The stage without a figure: a new array, or ``out`` overwritten (see :meth:`canvases`)."""
+        if out is None:
+            return self.background.copy()
+        np.copyto(out, self.background)
+        return out
 
-    def finish(self, img: np.ndarray) -> np.ndarray:
+    def finish(self, img: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """The drawn image at the output size (``out``, if given, receives a supersampled one)."""
         if self.ss == 1:
             return img
-        return cv2.resize(img, (self.style.width, self.style.height), interpolation=cv2.INTER_AREA)
+        size = (self.style.width, self.style.height)
+        return cv2.resize(img, size, dst=out, interpolation=cv2.INTER_AREA)
+
+    def canvases(self, reuse: bool) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """Buffers for :meth:`blank` and :meth:`finish`, or (None, None) for new arrays per frame.
+
+        Reused buffers save a 0.9 MB allocation and its first-touch page faults per frame
+        (at 640x480 they cost more than drawing the figure), for a consumer that is done
+        with each frame before it asks for the next.
+        """
+        if not reuse:
+            return None, None
+        small = None if self.ss == 1 else np.empty((self.style.height, self.style.width, 3), np.uint8)
+        return self.background.copy(), small
 
     def line(self, img: np.ndarray, a: list, b: list, width: float, color: tuple) -> None:
         thickness = max(1, round(width * self.ss))

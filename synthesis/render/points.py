@@ -55,6 +55,7 @@ def points_frames(
     *,
     fps: float,
     style: RenderStyle = RenderStyle(),
+    reuse: bool = False,
 ) -> Iterator[np.ndarray]:
     """Yield end-effector frames: dots and their fading trails.
 
@@ -67,6 +68,10 @@ def points_frames(
     fps : float, frames per second
         Rate of ``points`` (the video rate), to turn ``style.trail_seconds`` into frames.
     style : RenderStyle
+    reuse : bool
+        Yield the same array every time, overwritten by the next frame: for a consumer
+        that is done with each frame before asking for the next (as
+        :func:`synthesis.encode.write_video` is); it saves an allocation per frame.
 
     Yields
     ------
@@ -77,6 +82,7 @@ def points_frames(
     if not (np.isfinite(fps) and fps > 0):
         raise ValueError(f"`fps` must be a positive number, got {fps!r}")
     painter = Painter(camera, style)
+    canvas, small = painter.canvases(reuse)
     pixels, scale = painter.project(array)
     shadow_px, _ = painter.project(painter.on_floor(array))
     pixels, shadow_px = pixels.tolist(), shadow_px.tolist()  # cv2 wants Python ints
@@ -93,7 +99,7 @@ def points_frames(
     radius = (style.point_px * scale).tolist()
     scale = scale.tolist()
     for f in range(array.shape[0]):
-        img = painter.blank()
+        img = painter.blank(canvas)
         if style.shadows:
             for k in range(n_points):
                 painter.dot(img, shadow_px[f][k], 0.8 * radius[f][k], shadow_bgr)
@@ -103,4 +109,4 @@ def points_frames(
                 painter.line(img, old[k], new[k], trail_px[i] * sc[k], trail_bgr[i])
         for k in order[f]:
             painter.dot(img, pixels[f][k], radius[f][k], point_bgr)
-        yield painter.finish(img)
+        yield painter.finish(img, small)

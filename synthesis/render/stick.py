@@ -23,6 +23,7 @@ def stick_frames(
     *,
     style: RenderStyle = RenderStyle(),
     head: int | None = None,
+    reuse: bool = False,
 ) -> Iterator[np.ndarray]:
     """Yield stick-figure frames, one per frame of ``positions``.
 
@@ -37,6 +38,10 @@ def stick_frames(
     style : RenderStyle
     head : int, optional
         Index of the head joint, drawn as a larger dot.
+    reuse : bool
+        Yield the same array every time, overwritten by the next frame: for a consumer
+        that is done with each frame before asking for the next (as
+        :func:`synthesis.encode.write_video` is); it saves an allocation per frame.
 
     Yields
     ------
@@ -47,6 +52,7 @@ def stick_frames(
     if head is not None and not 0 <= head < len(parents):
         raise ValueError(f"`head` must be a joint index in [0, {len(parents)}), got {head!r}")
     painter = Painter(camera, style)
+    canvas, small = painter.canvases(reuse)
     child = np.flatnonzero(parents >= 0)
     parent = parents[child]
     pixels, scale = painter.project(positions)
@@ -66,7 +72,7 @@ def stick_frames(
     joint_radius = (radii * scale).tolist()
     child, parent = child.tolist(), parent.tolist()
     for f in range(positions.shape[0]):
-        img = painter.blank()
+        img = painter.blank(canvas)
         px, shadow = pixels[f], shadow_px[f]
         if style.shadows:
             for c, p in zip(child, parent, strict=True):
@@ -75,7 +81,7 @@ def stick_frames(
             painter.line(img, px[child[b]], px[parent[b]], bone_width[f][b], bone_bgr)
         for j in joint_order[f]:
             painter.dot(img, px[j], joint_radius[f][j], joint_bgr)
-        yield painter.finish(img)
+        yield painter.finish(img, small)
 
 
 def check_stick(positions: np.ndarray, parents: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -122,7 +122,7 @@ def render_stick(
     positions, parents = check_stick(positions, parents)
     cam = _camera(positions, camera, style, up, facing)
     video = resample_to_video(positions, fps=fps, video_fps=video_fps)
-    frames = stick_frames(video, parents, cam, style=style, head=head)
+    frames = stick_frames(video, parents, cam, style=style, head=head, reuse=True)
     return write_video(
         frames,
         path,
@@ -164,7 +164,7 @@ def render_points(
     array, _ = as_point_array(points)
     cam = _camera(array, camera, style, up, facing)
     video = resample_to_video(array, fps=fps, video_fps=video_fps)
-    frames = points_frames(video, cam, fps=video_fps, style=style)
+    frames = points_frames(video, cam, fps=video_fps, style=style, reuse=True)
     return write_video(
         frames,
         path,

@@ -125,6 +125,8 @@ def test_mp4_and_webm_decode_to_the_rendered_frames(tmp_path):
         assert rendition.sha256 == hashlib.sha256(rendition.path.read_bytes()).hexdigest()
         # thin coloured lines lose some chroma to 4:2:0; the picture stays (measured ~40 dB)
         assert _psnr(frames, decoded) > 34.0, kind
+        # frame by frame too: the encoder frame is refilled in place for every frame
+        assert min(cv2.PSNR(x, y) for x, y in zip(frames, decoded, strict=True)) > 32.0, kind
         assert _psnr(frames, [np.roll(f, 8, axis=1) for f in decoded]) < 30.0  # it can tell
     head = result.files["mp4"].path.read_bytes()
     assert head.find(b"moov") < head.find(b"mdat")  # +faststart: the index comes first
@@ -137,6 +139,44 @@ def test_poster_is_the_requested_frame(tmp_path):
     np.testing.assert_array_equal(cv2.imread(str(tmp_path / "clip.png")), frames[7])
     write_poster(frames[3], tmp_path / "p.jpg")
     assert np.abs(cv2.imread(str(tmp_path / "p.jpg")).astype(int) - frames[3]).mean() < 3
+
+
+def test_poster_survives_a_generator_that_reuses_one_array(tmp_path):
+    """A renderer may draw every frame into one array (``reuse=True``): the poster is the
+    requested frame, not whatever the array held last."""
+    frames = list(_frames(20))
+
+    def one_array():
+        buffer = np.empty_like(frames[0])
+        for frame in frames:
+            buffer[...] = frame
+            yield buffer
+
+    for index, expected in ((7, 7), (0, 0), (99, 19)):  # past the end: the last frame
+        poster = tmp_path / f"p{index}.png"
+        write_video(one_array(), tmp_path / "clip.webm", poster=poster, poster_index=index, mp4=False)
+        np.testing.assert_array_equal(cv2.imread(str(poster)), frames[expected])
+
+
+def test_every_encoder_option_is_one_the_encoder_takes(tmp_path):
+    """PyAV drops options no encoder took without a word; open_encoders refuses them."""
+    import dataclasses
+
+    from synthesis.codecs import CODECS, codec_available, open_encoders
+
+    for codec, settings in CODECS.items():
+        if not codec_available(codec):
+            continue
+        with open_encoders(
+            {"x": (tmp_path / f"ok.{settings.container}", settings)}, fps=30, width=64, height=48
+        ):
+            pass
+        wrong = dataclasses.replace(settings, options={**settings.options, "cpu-usd": "8"})
+        with pytest.raises(ValueError, match="cpu-usd"):
+            with open_encoders(
+                {"x": (tmp_path / f"bad.{settings.container}", wrong)}, fps=30, width=64, height=48
+            ):
+                pass
 
 
 def test_mp4_rendition_follows_the_encoder_probe(tmp_path):

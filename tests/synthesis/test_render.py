@@ -260,6 +260,26 @@ def test_z_up_data_renders_like_the_same_scene_y_up():
     assert np.abs(np.stack(frames_y).astype(int) - np.stack(frames_z)).max() <= 1
 
 
+@pytest.mark.parametrize("supersample", [1, 2])
+def test_reused_buffer_yields_the_same_frames_into_one_array(supersample):
+    """``reuse=True`` (what render_stick/render_points stream to the encoder) draws the
+    same pictures as new arrays per frame, into one array overwritten every frame."""
+    pos = walker(12)
+    cam = Camera.fit(pos)
+    style = RenderStyle(supersample=supersample)
+    fresh = list(stick_frames(pos, PARENTS, cam, style=style, head=3))
+    seen, ids = [], set()
+    for frame in stick_frames(pos, PARENTS, cam, style=style, head=3, reuse=True):
+        seen.append(frame.copy())
+        ids.add(id(frame))
+    assert len(ids) == 1
+    np.testing.assert_array_equal(np.stack(seen), np.stack(fresh))
+    fresh = list(points_frames(pos[:, EFFECTORS], cam, fps=30.0, style=style))
+    reused = [f.copy() for f in points_frames(pos[:, EFFECTORS], cam, fps=30.0, style=style, reuse=True)]
+    np.testing.assert_array_equal(np.stack(reused), np.stack(fresh))
+    assert len({f.tobytes() for f in fresh}) == len(fresh)  # the frames differ: the check can fail
+
+
 def test_supersampling_keeps_the_picture():
     pos = walker(1)
     cam = Camera.fit(pos)
