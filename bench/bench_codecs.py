@@ -144,11 +144,13 @@ def _opencv_vp8(frames: list[np.ndarray], path: Path) -> None:
     writer.release()
 
 
-def _encode(frames, targets: dict[str, tuple[Path, EncoderSettings]], size=(640, 480)) -> None:
+def _encode(frames, targets: dict[str, tuple[Path, EncoderSettings]], size=(640, 480)) -> dict[str, float]:
+    """Encode; return the encoders' CPU seconds by part (``feed`` and each target)."""
     with open_encoders(targets, fps=30.0, width=size[0], height=size[1]) as encoders:
         for frame in frames:
             encoders.write(frame)
         encoders.finish()
+    return encoders.cpu_seconds
 
 
 def _old_feed(frames: list[np.ndarray]) -> None:
@@ -236,7 +238,7 @@ def main(argv: list[str] | None = None) -> int:
                     tmp / f"{codec}-{tag}.{ext}",
                     lambda p, s=settings: _encode(frames, {"x": (p, s)}),
                 )
-        encode = _table(frames, runs, args.repeat)
+        _table(frames, runs, args.repeat)
         if args.sweep:
             for codec, sets in SWEEP.items():
                 print(f"\nsweep: {codec}, each option set against the previous settings, load {_load()}")
@@ -270,14 +272,22 @@ def main(argv: list[str] | None = None) -> int:
                 {k: (tmp / f"both.{s.container}", s) for k, s in settings.items()},
             )
 
+        both = {"h264": CODECS["h264"], "vp9": CODECS["vp9"]}
+        split = {}  # the encoders' own split of the fastest draw + encode run
+
+        def timed_draw_and_encode():
+            start = time.process_time()
+            parts = draw_and_encode(both)()
+            total = time.process_time() - start
+            if total < split.get("total", np.inf):
+                split.update(parts, total=total)
+
         pipeline = _best_cpu(
             {
                 "draw + MP4 + WebM VP9, previous settings": draw_and_encode(
                     {"h264": BASELINE["h264"], "vp9": BASELINE["vp9"]}
                 ),
-                "draw + MP4 + WebM VP9, current settings": draw_and_encode(
-                    {"h264": CODECS["h264"], "vp9": CODECS["vp9"]}
-                ),
+                "draw + MP4 + WebM VP9, current settings": timed_draw_and_encode,
                 "render_stick, MP4 + WebM VP9 (default)": render("vp9"),
                 "render_stick, MP4 + WebM VP8": render("vp8"),
             },
@@ -286,20 +296,17 @@ def main(argv: list[str] | None = None) -> int:
         print(f"\nrender + encode both renditions (target >= 300 frames/CPU-s), load {_load()}")
         for label, seconds in pipeline.items():
             print(f"  {label:<44} {n / seconds:>8,.0f} frames/CPU-s {seconds / n * 1e3:>6.2f} ms/frame")
-        total = pipeline["render_stick, MP4 + WebM VP9 (default)"] / n * 1e3
+        total = pipeline["render_stick, MP4 + WebM VP9 (default)"]
         parts = {
-            "drawing": draw["drawing, streamed, one reused array"] / n * 1e3,
-            "BGR -> I420 into the encoder frame": draw["frame feed now (reused buffers)"] / n * 1e3,
+            "VP9 encoder + muxer": split["vp9"],
+            "H.264 encoder + muxer": split["h264"],
+            "drawing (and the generator)": split["total"] - split["vp9"] - split["h264"] - split["feed"],
+            "BGR -> I420 into the encoder frame": split["feed"],
+            "the rest of render_stick (resample, read-back, SHA-256)": total - split["total"],
         }
-        for codec in ("h264", "vp9"):
-            label = next(k for k in encode if k.startswith(f"{codec} current"))
-            parts[f"{codec} encoder (its run minus the feed)"] = (
-                encode[label] / n * 1e3 - parts["BGR -> I420 into the encoder frame"]
-            )
-        parts["rest: resample, open/close, read-back, SHA-256"] = total - sum(parts.values())
-        print(f"  where render_stick's {total:.2f} ms per frame go (the 300 target allows 3.33):")
-        for label, ms in parts.items():
-            print(f"    {label:<46} {ms:>6.2f} ms")
+        print(f"  where render_stick's {total / n * 1e3:.2f} ms per frame go (the target allows 3.33):")
+        for label, seconds in parts.items():
+            print(f"    {label:<56} {seconds / n * 1e3:>6.2f} ms {100 * seconds / total:>5.1f} %")
     return 0
 
 

@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -170,6 +171,10 @@ class _Encoders:
                 raise
             self._outputs.append((kind, container, stream))
         self.width, self.height = width, height
+        # CPU seconds of this process in the colour conversion ("feed") and in each
+        # rendition's encoder and muxer, summed over the frames (where a render's time
+        # goes; a clock read costs well under a microsecond, a frame milliseconds).
+        self.cpu_seconds = dict.fromkeys(["feed", *targets], 0.0)
         # One I420 buffer and one frame for the whole clip, refilled in place: a fresh
         # 0.46 MB array from cvtColor and a fresh AVFrame per frame cost 1.0 ms a frame in
         # allocation and first-touch page faults, against 0.2 ms for the conversion itself
@@ -199,14 +204,20 @@ class _Encoders:
         """Encode one BGR frame (H, W, 3) into every rendition."""
         import cv2
 
+        start = time.process_time()
         cv2.cvtColor(bgr, cv2.COLOR_BGR2YUV_I420, dst=self._i420)
         for plane, source in self._copies:
             plane[...] = source
         frame = self._frame
         frame.pts = None  # each stream numbers its frames, as for a fresh frame
-        for _, container, stream in self._outputs:
+        now = time.process_time()
+        self.cpu_seconds["feed"] += now - start
+        for kind, container, stream in self._outputs:
             for packet in stream.encode(frame):
                 container.mux(packet)
+            done = time.process_time()
+            self.cpu_seconds[kind] += done - now
+            now = done
 
     def finish(self) -> None:
         """Flush the encoders and close the files."""

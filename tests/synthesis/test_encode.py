@@ -179,6 +179,24 @@ def test_every_encoder_option_is_one_the_encoder_takes(tmp_path):
                 pass
 
 
+def test_encoders_account_their_cpu_time_by_part(tmp_path):
+    import time
+
+    from synthesis.codecs import CODECS, open_encoders
+
+    frames = list(_frames(30))
+    targets = {"webm": (tmp_path / "a.webm", CODECS["vp9"]), "other": (tmp_path / "b.webm", CODECS["vp8"])}
+    start = time.process_time()
+    with open_encoders(targets, fps=30, width=160, height=120) as encoders:
+        for frame in frames:
+            encoders.write(frame)
+        encoders.finish()
+    spent = time.process_time() - start
+    assert set(encoders.cpu_seconds) == {"feed", "webm", "other"}
+    assert all(v > 0 for v in encoders.cpu_seconds.values()), encoders.cpu_seconds
+    assert sum(encoders.cpu_seconds.values()) <= spent
+
+
 def test_mp4_rendition_follows_the_encoder_probe(tmp_path):
     result = write_video(_frames(5), tmp_path / "clip.webm", mp4="auto")
     if h264_available():
