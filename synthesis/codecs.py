@@ -29,8 +29,14 @@ speed, size and PSNR of each against OpenCV's VP8 on identical frames).
   VP8 (``cpu-used=16``, its fastest realtime speed, ``crf=10``, a 1 Mbit/s cap, no lag)
   stays available for old WebM players.
 * Colour: frames are drawn in BGR and converted once per frame to I420 with OpenCV
-  (BT.601, limited range; faster than swscale and shared by every encoder); the streams
-  are tagged BT.601 / limited range (smpte170m), so players do not guess.
+  (BT.601, limited range; faster than swscale and shared by every encoder), into one
+  buffer and one encoder frame reused for the whole clip; the streams are tagged BT.601 /
+  limited range (smpte170m), so players do not guess.
+* Speed, on the shared 2-core machine (``bench/bench_codecs.py``, one core): a
+  render_stick of both renditions runs at 150-200 frames per CPU second against 130-150
+  with the previous settings and feed in the same runs, short of the 300 aimed at. VP9
+  takes about 45 % of a frame and H.264 about 35 % (drawing 10 %, the colour feed 5 %),
+  and no option of either (the bench's ``--sweep``) halves them at a usable size.
 """
 
 from __future__ import annotations
@@ -173,7 +179,7 @@ class _Encoders:
         self.width, self.height = width, height
         # CPU seconds of this process in the colour conversion ("feed") and in each
         # rendition's encoder and muxer, summed over the frames (where a render's time
-        # goes; a clock read costs well under a microsecond, a frame milliseconds).
+        # goes; a clock read costs 1-3 microseconds of a frame's milliseconds).
         self.cpu_seconds = dict.fromkeys(["feed", *targets], 0.0)
         # One I420 buffer and one frame for the whole clip, refilled in place: a fresh
         # 0.46 MB array from cvtColor and a fresh AVFrame per frame cost 1.0 ms a frame in
