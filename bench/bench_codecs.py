@@ -11,8 +11,11 @@ Printed, all in the same run (the machine is shared: compare within a run, never
   OpenCV's ``VideoWriter`` VP8 (the encoder before PyAV) as a further reference;
 * the frame feed (BGR to I420 into an encoder frame) as it was (fresh arrays per frame) and as
   it is (buffers reused);
-* the production path, ``render_stick`` (resample, draw, encode MP4 and WebM, read both back,
-  checksum), and where its milliseconds per frame go, against the target of 300 frames/s;
+* drawing and encoding both renditions, with the previous settings frame by frame (the
+  baseline), the current ones frame by frame (``batch=1``) and in turns of
+  :data:`synthesis.codecs.BATCH` frames per encoder (the default); the production path,
+  ``render_stick`` (resample, draw, encode MP4 and WebM, read both back, checksum), and where
+  its milliseconds per frame go, against the target of 300 frames/s;
 * with ``--sweep``, every option set tried for each codec (:data:`SWEEP`), against the
   previous settings in the same run.
 
@@ -39,7 +42,7 @@ sys.path.insert(0, str(ROOT / "bench"))
 from bench_render import demo_figure  # noqa: E402
 
 from synthesis.camera import Camera  # noqa: E402
-from synthesis.codecs import CODECS, EncoderSettings, open_encoders  # noqa: E402
+from synthesis.codecs import BATCH, CODECS, EncoderSettings, open_encoders  # noqa: E402
 from synthesis.render import RenderStyle, render_stick, resample_to_video, stick_frames  # noqa: E402
 
 # The settings before this tuning (commit 9abaf22), kept as the baseline.
@@ -144,9 +147,11 @@ def _opencv_vp8(frames: list[np.ndarray], path: Path) -> None:
     writer.release()
 
 
-def _encode(frames, targets: dict[str, tuple[Path, EncoderSettings]], size=(640, 480)) -> dict[str, float]:
+def _encode(
+    frames, targets: dict[str, tuple[Path, EncoderSettings]], size=(640, 480), batch: int = BATCH
+) -> dict[str, float]:
     """Encode; return the encoders' CPU seconds by part (``feed`` and each target)."""
-    with open_encoders(targets, fps=30.0, width=size[0], height=size[1]) as encoders:
+    with open_encoders(targets, fps=30.0, width=size[0], height=size[1], batch=batch) as encoders:
         for frame in frames:
             encoders.write(frame)
         encoders.finish()
@@ -266,10 +271,11 @@ def main(argv: list[str] | None = None) -> int:
                 webm_codec=webm,
             )
 
-        def draw_and_encode(settings: dict[str, EncoderSettings]):
+        def draw_and_encode(settings: dict[str, EncoderSettings], batch: int = BATCH):
             return lambda: _encode(
                 stick_frames(video, parents, cam, style=style, head=head, reuse=True),
                 {k: (tmp / f"both.{s.container}", s) for k, s in settings.items()},
+                batch=batch,
             )
 
         both = {"h264": CODECS["h264"], "vp9": CODECS["vp9"]}
@@ -285,9 +291,10 @@ def main(argv: list[str] | None = None) -> int:
         pipeline = _best_cpu(
             {
                 "draw + MP4 + WebM VP9, previous settings": draw_and_encode(
-                    {"h264": BASELINE["h264"], "vp9": BASELINE["vp9"]}
+                    {"h264": BASELINE["h264"], "vp9": BASELINE["vp9"]}, batch=1
                 ),
-                "draw + MP4 + WebM VP9, current settings": timed_draw_and_encode,
+                "draw + both, current settings, batch=1": draw_and_encode(both, batch=1),
+                f"draw + both, current settings, batch={BATCH}": timed_draw_and_encode,
                 "render_stick, MP4 + WebM VP9 (default)": render("vp9"),
                 "render_stick, MP4 + WebM VP8": render("vp8"),
             },

@@ -32,11 +32,11 @@ speed, size and PSNR of each against OpenCV's VP8 on identical frames).
   (BT.601, limited range; faster than swscale and shared by every encoder), into one
   buffer and one encoder frame reused for the whole clip; the streams are tagged BT.601 /
   limited range (smpte170m), so players do not guess.
-* Speed, on the shared 2-core machine (``bench/bench_codecs.py``, one core): a
-  render_stick of both renditions runs at 150-200 frames per CPU second against 130-150
-  with the previous settings and feed in the same runs, short of the 300 aimed at. VP9
-  takes about 45 % of a frame and H.264 about 35 % (drawing 10 %, the colour feed 5 %),
-  and no option of either (the bench's ``--sweep``) halves them at a usable size.
+* Speed, on the shared 2-core machine under load 2 to 6 (``bench/bench_codecs.py``, one
+  core): drawing and encoding both renditions ran at 130-230 frames per CPU second against
+  120-146 with the previous settings in the same runs, short of the 300 aimed at. VP9
+  takes about half of a frame and H.264 about 40 % (drawing about 10 %, the colour feed
+  5 %), and no option of either (the bench's ``--sweep``) halves them at a usable size.
 """
 
 from __future__ import annotations
@@ -50,7 +50,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["CODECS", "EncoderSettings", "codec_available", "encoder_settings", "open_encoders"]
+__all__ = ["BATCH", "CODECS", "EncoderSettings", "codec_available", "encoder_settings", "open_encoders"]
 
 
 @dataclass(frozen=True)
@@ -119,6 +119,9 @@ CODECS = {
 }
 
 
+BATCH = 16  # frames per encoder turn (see _Encoders); 16 at 640x480 are 7.4 MB of I420
+
+
 def encoder_settings(codec: str) -> EncoderSettings:
     """The settings of ``codec`` (one of :data:`CODECS`)."""
     if codec not in CODECS:
@@ -149,6 +152,7 @@ class _Encoders:
         width: int,
         height: int,
         threads: int,
+        batch: int = BATCH,
     ) -> None:
         import av  # heavy: loads FFmpeg
 
@@ -181,52 +185,67 @@ class _Encoders:
         # rendition's encoder and muxer, summed over the frames (where a render's time
         # goes; a clock read costs 1-3 microseconds of a frame's milliseconds).
         self.cpu_seconds = dict.fromkeys(["feed", *targets], 0.0)
-        # One I420 buffer and one frame for the whole clip, refilled in place: a fresh
-        # 0.46 MB array from cvtColor and a fresh AVFrame per frame cost 1.0 ms a frame in
+        # A pool of ``batch`` encoder frames refilled in place for the whole clip: a fresh
+        # 0.46 MB array from cvtColor and a fresh AVFrame per frame cost 0.1-0.8 ms a frame in
         # allocation and first-touch page faults, against 0.2 ms for the conversion itself
-        # (bench/bench_codecs.py, "frame feed"). Both encoders copy a frame into their own
-        # buffers before ``encode`` returns (x264's and libvpx's input copies), so the next
-        # frame may overwrite it; the tests decode every frame back against what was drawn.
+        # (bench/bench_codecs.py, "frame feed"). The frames go to each encoder ``batch`` at a
+        # time: handing every frame to one encoder and then the other made each evict the
+        # other's reference frames from the cache, and the two together cost about a third
+        # more than each alone (same bench, "batch"). Both encoders copy a frame into their
+        # own buffers before ``encode`` returns (x264's and libvpx's input copies), so a
+        # pool frame is refilled once every encoder has had it; the tests decode every
+        # frame back against what was drawn.
+        if isinstance(batch, bool) or not isinstance(batch, int) or not 1 <= batch <= 64:
+            raise ValueError(f"`batch` must be an integer within [1, 64], got {batch!r}")
         self._i420 = np.empty((height * 3 // 2, width), dtype=np.uint8)
-        self._frame = av.VideoFrame(width, height, "yuv420p")
-        self._frame.color_range = 1
-        self._frame.colorspace = 6
         quarter = (height // 2) * (width // 2)
         chroma = self._i420[height:].reshape(-1)
-        self._copies = [(self._plane(0, height, width), self._i420[:height])] + [
-            (
-                self._plane(i, height // 2, width // 2),
-                chroma[k * quarter : (k + 1) * quarter].reshape(height // 2, -1),
-            )
-            for i, k in ((1, 0), (2, 1))
+        sources = [self._i420[:height]] + [
+            chroma[k * quarter : (k + 1) * quarter].reshape(height // 2, -1) for k in (0, 1)
         ]
-
-    def _plane(self, index: int, rows: int, cols: int) -> np.ndarray:
-        """A writable view (rows, cols) of one plane of the reused frame (its rows may be padded)."""
-        plane = self._frame.planes[index]
-        return np.frombuffer(plane, dtype=np.uint8).reshape(rows, plane.line_size)[:, :cols]
+        self._pool = []
+        for _ in range(batch):
+            frame = av.VideoFrame(width, height, "yuv420p")
+            frame.color_range = 1
+            frame.colorspace = 6
+            copies = [
+                (_plane(frame, i, rows, cols), source)
+                for i, (rows, cols), source in zip(
+                    range(3), [(height, width)] + [(height // 2, width // 2)] * 2, sources, strict=True
+                )
+            ]
+            self._pool.append((frame, copies))
+        self._pending = 0
 
     def write(self, bgr: np.ndarray) -> None:
-        """Encode one BGR frame (H, W, 3) into every rendition."""
+        """Convert one BGR frame (H, W, 3) for every rendition; encoded with its batch."""
         import cv2
 
         start = time.process_time()
+        frame, copies = self._pool[self._pending]
         cv2.cvtColor(bgr, cv2.COLOR_BGR2YUV_I420, dst=self._i420)
-        for plane, source in self._copies:
+        for plane, source in copies:
             plane[...] = source
-        frame = self._frame
         frame.pts = None  # each stream numbers its frames, as for a fresh frame
+        self._pending += 1
+        self.cpu_seconds["feed"] += time.process_time() - start
+        if self._pending == len(self._pool):
+            self._encode_pending()
+
+    def _encode_pending(self) -> None:
         now = time.process_time()
-        self.cpu_seconds["feed"] += now - start
         for kind, container, stream in self._outputs:
-            for packet in stream.encode(frame):
-                container.mux(packet)
+            for frame, _ in self._pool[: self._pending]:
+                for packet in stream.encode(frame):
+                    container.mux(packet)
             done = time.process_time()
             self.cpu_seconds[kind] += done - now
             now = done
+        self._pending = 0
 
     def finish(self) -> None:
-        """Flush the encoders and close the files."""
+        """Encode the last batch, flush the encoders and close the files."""
+        self._encode_pending()
         for _, container, stream in self._outputs:
             for packet in stream.encode(None):
                 container.mux(packet)
@@ -238,6 +257,12 @@ class _Encoders:
         self._outputs = []
 
 
+def _plane(frame, index: int, rows: int, cols: int) -> np.ndarray:
+    """A writable view (rows, cols) of one plane of ``frame`` (its rows may be padded)."""
+    plane = frame.planes[index]
+    return np.frombuffer(plane, dtype=np.uint8).reshape(rows, plane.line_size)[:, :cols]
+
+
 def _rate(fps: float):
     from fractions import Fraction
 
@@ -246,7 +271,13 @@ def _rate(fps: float):
 
 @contextlib.contextmanager
 def open_encoders(
-    targets: dict[str, tuple[Path, EncoderSettings]], *, fps: float, width: int, height: int, threads: int = 1
+    targets: dict[str, tuple[Path, EncoderSettings]],
+    *,
+    fps: float,
+    width: int,
+    height: int,
+    threads: int = 1,
+    batch: int = BATCH,
 ) -> Iterator[_Encoders]:
     """Open one encoder per ``{kind: (path, settings)}``; closed on exit, flushed by
     :meth:`_Encoders.finish`.
@@ -258,8 +289,11 @@ def open_encoders(
     width, height : int, pixels, even
     threads : int
         Encoder threads per rendition (1: a render worker is one process per core).
+    batch : int
+        Frames handed to one encoder before the next gets them (1: frame by frame), held
+        as I420 (0.46 MB each at 640x480).
     """
-    encoders = _Encoders(targets, fps=fps, width=width, height=height, threads=threads)
+    encoders = _Encoders(targets, fps=fps, width=width, height=height, threads=threads, batch=batch)
     try:
         yield encoders
     finally:

@@ -197,6 +197,33 @@ def test_encoders_account_their_cpu_time_by_part(tmp_path):
     assert sum(encoders.cpu_seconds.values()) <= spent
 
 
+@pytest.mark.parametrize("codec", ["h264", "vp9"])
+def test_batching_frames_per_encoder_writes_the_same_file(tmp_path, codec):
+    """Frames go to each encoder ``batch`` at a time; one encoder thread makes the output a
+    function of the frames alone, so every batch size gives the same pictures (and for the
+    MP4 the same bytes; Matroska writes a random segment UID in every file)."""
+    from synthesis.codecs import CODECS, codec_available, open_encoders
+
+    if not codec_available(codec):
+        pytest.skip(f"no {codec} encoder")
+    frames = list(_frames(37))  # not a multiple of the batch: the last one is partial
+    written = []
+    for batch in (1, 5, 16):
+        path = tmp_path / f"b{batch}.{CODECS[codec].container}"
+        with open_encoders({"x": (path, CODECS[codec])}, fps=30, width=160, height=120, batch=batch) as e:
+            for frame in frames:
+                e.write(frame)
+            e.finish()
+        written.append((path.read_bytes(), np.stack(_decode(path)[0])))
+    if codec == "h264":
+        assert written[0][0] == written[1][0] == written[2][0]
+    for _, pictures in written[1:]:
+        np.testing.assert_array_equal(pictures, written[0][1])
+    assert probe_video(path).n_frames == 37
+    with pytest.raises(ValueError, match="batch"):
+        open_encoders({}, fps=30, width=160, height=120, batch=0).__enter__()
+
+
 def test_mp4_rendition_follows_the_encoder_probe(tmp_path):
     result = write_video(_frames(5), tmp_path / "clip.webm", mp4="auto")
     if h264_available():
