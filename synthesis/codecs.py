@@ -13,30 +13,44 @@ speed, size and PSNR of each against OpenCV's VP8 on identical frames).
   the Android CDD requires to decode Baseline and which all decode Main); it is what
   Apple's HLS guidelines list for the widest reach. High would save a few per cent and
   is not needed at this size; level 3.1 covers up to 1280x720 at 30 fps, so a larger
-  study size still fits. x264 ``preset=veryfast`` with ``tune=animation`` (made for flat
-  areas and sharp edges: stronger deblocking, more reference frames, less psycho-visual
-  noise on the lines), ``crf=23``; one thread per encoder, since a render worker is one
-  process per core.
-* **WebM**, VP9 by default (``deadline=realtime``, ``cpu-used=8``, constant quality
-  ``crf=32``): on these clips about 45 % smaller than VP8 at the same PSNR and as fast
-  with libvpx's realtime mode; VP8 (``cpu-used=8``, ``crf=10``, a 1 Mbit/s cap) stays
-  available for old WebM players.
+  study size still fits. x264 ``preset=veryfast``, ``crf=21``, with ``bframes=0``,
+  ``subme=1``, ``me=dia`` and ``rc-lookahead=5``: on these clips (a static stage, a few
+  thin lines moving a few pixels a frame) B-frames, sub-pixel refinement beyond one pass
+  and the hexagon search buy about nothing, while MB-tree, which the lookahead feeds,
+  is what keeps the static stage cheap (about half the size of ``superfast``, which turns
+  it off). Against the previous ``veryfast``/``tune=animation``/``crf=23``: 1.6x the
+  encoding speed, the same PSNR (39.8 dB), a file about 18 % larger. One thread per
+  encoder, since a render worker is one process per core.
+* **WebM**, VP9 by default (``deadline=realtime``, speed 9, constant quality ``crf=32``,
+  ``lag-in-frames=0``): on these clips about 40 % smaller than VP8 at the same PSNR.
+  Speed 9 is set with FFmpeg's ``speed`` alias of ``cpu-used``, whose own range stops at 8
+  in this build; it is 15-20 % faster than 8 for a file about 12 % larger. No lag: the
+  realtime mode makes no alternate reference frames, so buffered frames only cost time.
+  VP8 (``cpu-used=16``, its fastest realtime speed, ``crf=10``, a 1 Mbit/s cap, no lag)
+  stays available for old WebM players.
 * Colour: frames are drawn in BGR and converted once per frame to I420 with OpenCV
-  (BT.601, limited range; faster than swscale and shared by every encoder); the streams
-  are tagged BT.601 / limited range (smpte170m), so players do not guess.
+  (BT.601, limited range; faster than swscale and shared by every encoder), into one
+  buffer and one encoder frame reused for the whole clip; the streams are tagged BT.601 /
+  limited range (smpte170m), so players do not guess.
+* Speed, on the shared 2-core machine under load 2 to 6 (``bench/bench_codecs.py``, one
+  core): drawing and encoding both renditions ran at 130-230 frames per CPU second against
+  120-146 with the previous settings in the same runs, short of the 300 aimed at. VP9
+  takes about half of a frame and H.264 about 40 % (drawing about 10 %, the colour feed
+  5 %), and no option of either (the bench's ``--sweep``) halves them at a usable size.
 """
 
 from __future__ import annotations
 
 import contextlib
 import functools
+import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["CODECS", "EncoderSettings", "codec_available", "encoder_settings", "open_encoders"]
+__all__ = ["BATCH", "CODECS", "EncoderSettings", "codec_available", "encoder_settings", "open_encoders"]
 
 
 @dataclass(frozen=True)
@@ -71,7 +85,13 @@ CODECS = {
         codec="h264",
         library="libx264",
         container="mp4",
-        options={"preset": "veryfast", "tune": "animation", "crf": "23", "profile": "main", "level": "3.1"},
+        options={
+            "preset": "veryfast",
+            "crf": "21",
+            "x264-params": "bframes=0:subme=1:me=dia:rc-lookahead=5",
+            "profile": "main",
+            "level": "3.1",
+        },
         container_options={"movflags": "+faststart"},
         mime_type='video/mp4; codecs="avc1.4D401F"',
     ),
@@ -79,17 +99,27 @@ CODECS = {
         codec="vp9",
         library="libvpx-vp9",
         container="webm",
-        options={"deadline": "realtime", "cpu-used": "8", "crf": "32", "b": "0", "row-mt": "1"},
+        options={
+            "deadline": "realtime",
+            "speed": "9",
+            "crf": "32",
+            "b": "0",
+            "lag-in-frames": "0",
+            "row-mt": "1",
+        },
         mime_type='video/webm; codecs="vp9"',
     ),
     "vp8": EncoderSettings(
         codec="vp8",
         library="libvpx",
         container="webm",
-        options={"deadline": "realtime", "cpu-used": "8", "crf": "10", "b": "1M"},
+        options={"deadline": "realtime", "cpu-used": "16", "crf": "10", "b": "1M", "lag-in-frames": "0"},
         mime_type='video/webm; codecs="vp8"',
     ),
 }
+
+
+BATCH = 16  # frames per encoder turn (see _Encoders); 16 at 640x480 are 7.4 MB of I420
 
 
 def encoder_settings(codec: str) -> EncoderSettings:
@@ -122,6 +152,7 @@ class _Encoders:
         width: int,
         height: int,
         threads: int,
+        batch: int = BATCH,
     ) -> None:
         import av  # heavy: loads FFmpeg
 
@@ -139,25 +170,82 @@ class _Encoders:
                 context.thread_count = threads
                 context.color_range = 1  # MPEG / limited range
                 context.colorspace = context.color_primaries = context.color_trc = 6  # smpte170m
+                context.open()
+                # FFmpeg hands back the options no encoder took, and PyAV drops them
+                # silently: a misspelt or out-of-build option would change nothing unseen.
+                unknown = dict(context.options)
+                if unknown:
+                    raise ValueError(f"{settings.library} does not know the options {unknown}")
             except Exception:
                 container.close()
                 raise
             self._outputs.append((kind, container, stream))
         self.width, self.height = width, height
+        # CPU seconds of this process in the colour conversion ("feed") and in each
+        # rendition's encoder and muxer, summed over the frames (where a render's time
+        # goes; a clock read costs 1-3 microseconds of a frame's milliseconds).
+        self.cpu_seconds = dict.fromkeys(["feed", *targets], 0.0)
+        # A pool of ``batch`` encoder frames refilled in place for the whole clip: a fresh
+        # 0.46 MB array from cvtColor and a fresh AVFrame per frame cost 0.1-0.8 ms a frame in
+        # allocation and first-touch page faults, against 0.2 ms for the conversion itself
+        # (bench/bench_codecs.py, "frame feed"). The frames go to each encoder ``batch`` at a
+        # time: handing every frame to one encoder and then the other made each evict the
+        # other's reference frames from the cache, and the two together cost about a third
+        # more than each alone (same bench, "batch"). Both encoders copy a frame into their
+        # own buffers before ``encode`` returns (x264's and libvpx's input copies), so a
+        # pool frame is refilled once every encoder has had it; the tests decode every
+        # frame back against what was drawn.
+        if isinstance(batch, bool) or not isinstance(batch, int) or not 1 <= batch <= 64:
+            raise ValueError(f"`batch` must be an integer within [1, 64], got {batch!r}")
+        self._i420 = np.empty((height * 3 // 2, width), dtype=np.uint8)
+        quarter = (height // 2) * (width // 2)
+        chroma = self._i420[height:].reshape(-1)
+        sources = [self._i420[:height]] + [
+            chroma[k * quarter : (k + 1) * quarter].reshape(height // 2, -1) for k in (0, 1)
+        ]
+        self._pool = []
+        for _ in range(batch):
+            frame = av.VideoFrame(width, height, "yuv420p")
+            frame.color_range = 1
+            frame.colorspace = 6
+            copies = [
+                (_plane(frame, i, rows, cols), source)
+                for i, (rows, cols), source in zip(
+                    range(3), [(height, width)] + [(height // 2, width // 2)] * 2, sources, strict=True
+                )
+            ]
+            self._pool.append((frame, copies))
+        self._pending = 0
 
     def write(self, bgr: np.ndarray) -> None:
-        """Encode one BGR frame (H, W, 3) into every rendition."""
+        """Convert one BGR frame (H, W, 3) for every rendition; encoded with its batch."""
         import cv2
 
-        frame = self._av.VideoFrame.from_ndarray(cv2.cvtColor(bgr, cv2.COLOR_BGR2YUV_I420), format="yuv420p")
-        frame.color_range = 1
-        frame.colorspace = 6
-        for _, container, stream in self._outputs:
-            for packet in stream.encode(frame):
-                container.mux(packet)
+        start = time.process_time()
+        frame, copies = self._pool[self._pending]
+        cv2.cvtColor(bgr, cv2.COLOR_BGR2YUV_I420, dst=self._i420)
+        for plane, source in copies:
+            plane[...] = source
+        frame.pts = None  # each stream numbers its frames, as for a fresh frame
+        self._pending += 1
+        self.cpu_seconds["feed"] += time.process_time() - start
+        if self._pending == len(self._pool):
+            self._encode_pending()
+
+    def _encode_pending(self) -> None:
+        now = time.process_time()
+        for kind, container, stream in self._outputs:
+            for frame, _ in self._pool[: self._pending]:
+                for packet in stream.encode(frame):
+                    container.mux(packet)
+            done = time.process_time()
+            self.cpu_seconds[kind] += done - now
+            now = done
+        self._pending = 0
 
     def finish(self) -> None:
-        """Flush the encoders and close the files."""
+        """Encode the last batch, flush the encoders and close the files."""
+        self._encode_pending()
         for _, container, stream in self._outputs:
             for packet in stream.encode(None):
                 container.mux(packet)
@@ -169,6 +257,12 @@ class _Encoders:
         self._outputs = []
 
 
+def _plane(frame, index: int, rows: int, cols: int) -> np.ndarray:
+    """A writable view (rows, cols) of one plane of ``frame`` (its rows may be padded)."""
+    plane = frame.planes[index]
+    return np.frombuffer(plane, dtype=np.uint8).reshape(rows, plane.line_size)[:, :cols]
+
+
 def _rate(fps: float):
     from fractions import Fraction
 
@@ -177,7 +271,13 @@ def _rate(fps: float):
 
 @contextlib.contextmanager
 def open_encoders(
-    targets: dict[str, tuple[Path, EncoderSettings]], *, fps: float, width: int, height: int, threads: int = 1
+    targets: dict[str, tuple[Path, EncoderSettings]],
+    *,
+    fps: float,
+    width: int,
+    height: int,
+    threads: int = 1,
+    batch: int = BATCH,
 ) -> Iterator[_Encoders]:
     """Open one encoder per ``{kind: (path, settings)}``; closed on exit, flushed by
     :meth:`_Encoders.finish`.
@@ -189,8 +289,11 @@ def open_encoders(
     width, height : int, pixels, even
     threads : int
         Encoder threads per rendition (1: a render worker is one process per core).
+    batch : int
+        Frames handed to one encoder before the next gets them (1: frame by frame), held
+        as I420 (0.46 MB each at 640x480).
     """
-    encoders = _Encoders(targets, fps=fps, width=width, height=height, threads=threads)
+    encoders = _Encoders(targets, fps=fps, width=width, height=height, threads=threads, batch=batch)
     try:
         yield encoders
     finally:
