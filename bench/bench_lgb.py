@@ -20,9 +20,18 @@ Data: one emotion of the shared Bandai set (``happy``, 4 files at 30 fps) when
 200 fps (4 sequences of 8 s, closed with 250-frame transitions), whose larger database is
 where the kd-tree earns its keep.
 
+Then the method the product runs (:func:`synthesis.resample.resample_trajectories`'s default,
+``method="dynamic"``, :mod:`synthesis.lgb_dynamic`) on the same data with the pipeline's
+parameters (neighbours 5-100, 0.3 s blocks, the root's rate columns): fit + compiled
+generation of the four processes against the target, the numpy reference's generation in
+the same run, and whether the two outputs are bit-identical (``comp = numpy``).
+
 Frames per second are CPU time of this process (pinned to one core, one BLAS thread), so
 other jobs on a shared machine inflate them less than wall time would. ``lgb_fit`` (with
-the cache's batched query) is timed apart.
+the cache's batched query) is timed apart. The numba kernels are loaded (or, with an empty
+cache, compiled) once before any timing and that time is printed on its own: a worker pays
+it once (``python -m synthesis compile-kernels`` fills the cache), and counting it in the
+first process's column made a cold cache look like a 15x slower generation.
 
 Run: ``.venv/bin/python bench/bench_lgb.py [--frames 30000]``. Exits 0.
 """
@@ -76,6 +85,17 @@ def synthetic_emotion(
     return out
 
 
+def warm_up() -> float:
+    """Load (or compile) every compiled LGB loop on a tiny model; CPU seconds."""
+    from synthesis.lgb_dynamic import lgb_dynamic_fit, lgb_dynamic_generate
+
+    start = time.process_time()
+    frames = np.cumsum(np.random.default_rng(0).normal(size=(300, 3)), axis=0)
+    lgb_generate(lgb_fit(frames, n_candidates=0), 20, rng=0)
+    lgb_dynamic_generate(lgb_dynamic_fit(frames, k_min=5, k_max=20), 20, rng=0, observed_columns=(0,))
+    return time.process_time() - start
+
+
 def bandai_emotion(style: str = "happy") -> list[tuple[np.ndarray, list[np.ndarray], int, tuple]]:
     """One emotion of the Bandai set, through the resampling pipeline's own features."""
     from synthesis.bvh import read_bvh
@@ -122,7 +142,7 @@ def run(name: str, data: list, n_frames: int) -> None:
     print(
         f"  {'process':<11} {'dims':>4} {'p':>2} {'compiled fr/s':>14} {'cached fr/s':>12}"
         f" {'kd-tree fr/s':>13} {'brute fr/s':>11} {'vs cached':>10} {'searched':>9}"
-        f" {'fallbacks':>10} {'= brute':>8} {'comp = brute':>13} {'= tree to':>10}"
+        f" {'fallbacks':>10} {'comp fb':>8} {'= brute':>8} {'comp = brute':>13} {'= tree to':>10}"
     )
     totals = dict.fromkeys(SEARCHES, 0.0)
     for (label, dims, order, _), model, bare, (_, _, _, observed) in zip(
@@ -149,12 +169,15 @@ def run(name: str, data: list, n_frames: int) -> None:
         differ = (cached.frames != results["kdtree"].frames).any(axis=1)
         agree = int(differ.argmax()) if differ.any() else n_frames  # frames equal to the tree's
         searched = cached.searches / (n_frames - order)
+        # "cached" without a cache (order > 1: lgb_fit builds none) asks the tree at every
+        # search and counts each as a fallback; the compiled loop builds its own lists
         fallbacks = cached.fallbacks / max(cached.searches, 1)
+        comp_fallbacks = results["compiled"].fallbacks / max(results["compiled"].searches, 1)
         print(
             f"  {label:<11} {dims:>4} {order:>2} {rates['compiled']:>14,.0f} "
             f"{rates['cached']:>12,.0f} {rates['kdtree']:>13,.0f} {rates['brute']:>11,.0f} "
             f"{rates['compiled'] / rates['cached']:>9.1f}x"
-            f" {searched:>9.1%} {fallbacks:>10.2%} {'yes' if same else 'NO':>8}"
+            f" {searched:>9.1%} {fallbacks:>10.2%} {comp_fallbacks:>8.2%} {'yes' if same else 'NO':>8}"
             f" {'yes' if compiled_same else 'NO':>13} {agree:>10}"
         )
     print(
@@ -169,6 +192,40 @@ def run(name: str, data: list, n_frames: int) -> None:
             for search in SEARCHES
         )
         + " (target < 1 s)"
+    )
+
+
+def run_dynamic(data: list, n_frames: int, fps: float) -> None:
+    """The product's method: resample's dynamic LGB with the pipeline's parameters."""
+    from synthesis.lgb_dynamic import lgb_dynamic_fit, lgb_dynamic_generate
+    from synthesis.resample import BLOCK_SECONDS, DYNAMIC_NEIGHBOURS, PULL_SECONDS
+    from synthesis.resample import PROCESSES as PIPELINE
+
+    block, pull = max(1, round(BLOCK_SECONDS * fps)), float(-np.expm1(-1.0 / (PULL_SECONDS * fps)))
+    k_min, k_max = DYNAMIC_NEIGHBOURS
+    fit = {"numba": 0.0, "numpy": 0.0}
+    generation = dict(fit)
+    same = True
+    for (frames, paths, order, observed), process in zip(data, PIPELINE, strict=True):
+        outputs = {}
+        for backend in ("numba", "numpy"):
+            start = time.process_time()
+            model = lgb_dynamic_fit(
+                frames, paths, order=order, k_min=k_min, k_max=k_max, rate_columns=process.rate_columns
+            )
+            fit[backend] += time.process_time() - start
+            start = time.process_time()
+            outputs[backend] = lgb_dynamic_generate(
+                model, n_frames, rng=1, block=block, pull=pull, observed_columns=observed, backend=backend
+            )
+            generation[backend] += time.process_time() - start
+        same &= _same(outputs["numba"], outputs["numpy"])
+    print(
+        f"  dynamic LGB (resample's default method; blocks of {block} frames, neighbours {k_min}-{k_max}):"
+        f" fit + generation: compiled {fit['numba']:.2f} + {generation['numba']:.2f}"
+        f" = {fit['numba'] + generation['numba']:.2f} s (target < 1 s), numpy reference"
+        f" {fit['numpy']:.2f} + {generation['numpy']:.2f} = {fit['numpy'] + generation['numpy']:.2f} s;"
+        f" comp = numpy {'yes' if same else 'NO'}"
     )
 
 
@@ -216,11 +273,17 @@ def main() -> int:
     if hasattr(os, "sched_setaffinity"):  # one core, as the target says
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
     with threadpool_limits(limits=1):
+        seconds = warm_up()
+        print(f"numba kernels loaded (compiled if the cache was empty) once: {seconds:.2f} s, not counted")
         if BANDAI.is_dir():
-            run("Bandai 'happy' (4 files, 30 fps)", bandai_emotion(), args.frames)
+            data = bandai_emotion()
+            run("Bandai 'happy' (4 files, 30 fps)", data, args.frames)
+            run_dynamic(data, args.frames, 30.0)
         else:
             print(f"\n{BANDAI} absent: synthetic data only")
-        run("synthetic emotion (4 x 8 s at 200 fps)", synthetic_emotion(), args.frames)
+        data = synthetic_emotion()
+        run("synthetic emotion (4 x 8 s at 200 fps)", data, args.frames)
+        run_dynamic(data, args.frames, 200.0)
         if args.statistics and BANDAI.is_dir():
             statistics(args.frames, args.lowpass)
     return 0

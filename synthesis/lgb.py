@@ -9,7 +9,7 @@ Markov chain of order ``p`` over the states ``Y_t = (X_t, X_{t-1}, ..., X_{t-p+1
    :mod:`synthesis.lgb_search` for how). The radius adapts so the neighbourhood holds between
    ``k_min = 50`` and ``k_max = 100`` observations: a global radius ``r0`` (the median,
    over the observed states, of the distance to their ``(k_min + k_max) / 2``-th nearest
-   observed state; above 50,000 states, over a seeded sample of them, see
+   observed state; above 1,500 states, over a seeded sample of them, see
    :mod:`synthesis.lgb_index`) is used where it holds between ``k_min`` and ``k_max`` states; where it
    holds fewer it grows to the ``k_min``-th neighbour, where it holds more it shrinks to the
    ``k_max``-th. This needs the ``k_max`` nearest states per step, and unlike a fixed ``k`` it
@@ -229,8 +229,8 @@ def lgb_fit(
         (``bench/bench_lgb.py`` prints both).
     radius_sample : int
         Observed states whose ``(k_min + k_max) / 2``-th neighbour distance estimates the
-        global radius ``r0`` when there are more (50,000; every state below that): the
-        median of a seeded sample, within one percentile of the full computation's
+        global radius ``r0`` when there are more (1,500; every state below that): the
+        median of a seeded sample, within six percentiles of the full computation's
         distances but for a probability of 1e-4 (:mod:`synthesis.lgb_index`).
     rng : numpy.random.Generator, int or None
         Draws that sample (a fixed seed by default: the same data give the same model).

@@ -73,6 +73,7 @@ from scipy.spatial import cKDTree
 
 from synthesis.lgb import LgbResult
 from synthesis.lgb_checks import _check_fit, _check_int, _walk_arguments
+from synthesis.lgb_index import RADIUS_SAMPLE, global_radius, unique_rows
 from synthesis.lgb_search import brute_force_query
 
 __all__ = ["METHODS_TEXT", "DynamicModel", "lgb_dynamic_fit", "lgb_dynamic_generate"]
@@ -154,6 +155,8 @@ def lgb_dynamic_fit(
     k_max: int = 100,
     rate_columns: Sequence[int] = (),
     velocity_weight: float = 1.0,
+    radius_sample: int = RADIUS_SAMPLE,
+    rng: np.random.Generator | int | None = 0,
 ) -> DynamicModel:
     """Collect the observed (state, successor) pairs with their velocities.
 
@@ -172,6 +175,12 @@ def lgb_dynamic_fit(
     velocity_weight : float
         Weight of the velocity against the position in the state distance (0 leaves it
         out of the distance; it is still stored).
+    radius_sample : int
+        Observed states whose ``(k_min + k_max) / 2``-th neighbour distance estimates the
+        global radius ``r0`` when there are more (every state below that; see
+        :mod:`synthesis.lgb_index`).
+    rng : numpy.random.Generator, int or None
+        Draws that sample (a fixed seed by default: the same data give the same model).
 
     Examples
     --------
@@ -191,7 +200,7 @@ def lgb_dynamic_fit(
     rows = [sliding_window_view(path, q + 1) for path in paths if path.size > q]
     if not rows:
         raise ValueError(f"no path is longer than {q} frames: no observed succession with a velocity")
-    windows = np.unique(np.concatenate(rows, axis=0), axis=0)
+    windows, _ = unique_rows(np.concatenate(rows, axis=0))  # np.unique's rows and order
     state_frames = np.ascontiguousarray(windows[:, -2::-1])  # newest first
     successor_frames = windows[:, -1]
     newest, before = frames[state_frames[:, 0]], frames[state_frames[:, 1]]
@@ -204,8 +213,9 @@ def lgb_dynamic_fit(
     successors = frames[successor_frames]
     n_states = len(states)
     k_min, k_max = min(k_min, n_states), min(k_max, n_states)
-    k_mid = (k_min + k_max) // 2
-    mid, _ = cKDTree(states).query(states, k=[k_mid])  # r0: as synthesis.lgb.lgb_fit
+    # r0 as synthesis.lgb.lgb_fit: the exact k-th distances of every state cost 0.4-1.3 s
+    # per process at 8,400 states (12-18 dimensions), a sample of them a fraction of that
+    radius = global_radius(cKDTree(states), states, (k_min + k_max) // 2, sample=radius_sample, rng=rng)
     return DynamicModel(
         frames=frames,
         states=states,
@@ -218,7 +228,7 @@ def lgb_dynamic_fit(
         order=order,
         k_min=k_min,
         k_max=k_max,
-        radius=float(np.median(mid)),
+        radius=radius,
         velocity_scale=scale,
     )
 
@@ -227,8 +237,7 @@ def _following(state_frames: np.ndarray, successor_frames: np.ndarray) -> dict[s
     """The states that can follow each state, grouped by their frames (see DynamicModel)."""
     n_states = len(state_frames)
     after = np.column_stack([successor_frames, state_frames[:, :-1]])
-    keys, inverse = np.unique(np.concatenate([state_frames, after]), axis=0, return_inverse=True)
-    inverse = inverse.reshape(-1)
+    keys, inverse = unique_rows(np.concatenate([state_frames, after]))
     own, wanted = inverse[:n_states], inverse[n_states:]
     rows = np.argsort(own, kind="stable")
     start = np.searchsorted(own[rows], np.arange(len(keys) + 1))

@@ -20,9 +20,15 @@ Error bound of the sampled radius. The sample median of ``m`` of the ``n`` dista
 between their population quantiles ``q(1/2 - e)`` and ``q(1/2 + e)`` unless more than
 ``m (1/2 + e)`` sampled values fall on one side; by Hoeffding's inequality (which holds for
 sampling without replacement too) that happens with probability at most
-``2 exp(-2 m e^2)``. With the default ``m = 50,000`` and ``e = 0.01`` that is 9e-5: the
-radius is the median of the full computation up to one percentile of the distances
-(``tests/synthesis/test_lgb_index.py`` checks the bound on a database of the demo actor).
+``2 exp(-2 m e^2)``. With the default ``m = 1,500`` and ``e = 0.058`` that is 1e-4: the
+radius is the median of the full computation up to six percentiles of the distances (on
+databases of the demo actor and the synthetic 200 fps emotion of ``bench/bench_lgb.py``,
+1-5 % in distance; ``tests/synthesis/test_lgb_index.py`` checks the bound on a database of
+the demo actor). The sample was 50,000 until the exact distances of every state proved
+to be most of the fit and of the whole dynamic LGB at 200 fps: a kd-tree query of the
+50th-75th neighbour costs 30-160 microseconds per state in the states' 6-18 dimensions
+(0.3-1.4 s per process of 8,400 states, ``bench/bench_lgb.py``), against the target of
+one second for the fit and generation of all four processes.
 """
 
 from __future__ import annotations
@@ -32,7 +38,7 @@ from scipy.spatial import cKDTree
 
 __all__ = ["RADIUS_SAMPLE", "global_radius", "radius_quantile_bound", "state_grid", "unique_rows"]
 
-RADIUS_SAMPLE = 50_000  # query states of the global radius (all of them below this)
+RADIUS_SAMPLE = 1_500  # query states of the global radius (all of them below this; docstring)
 GRID_DIMS = 3  # principal coordinates of the compiled search's grid
 GRID_CELLS = 2**22  # cap on the grid's cells (its start table is 8 bytes per cell)
 

@@ -45,7 +45,7 @@ __all__ = [
     "resample_candidates",
 ]
 
-RESAMPLE_VERSION = "4"  # bump when the re-sampling changes, so keyed outputs are regenerated
+RESAMPLE_VERSION = "5"  # bump when the re-sampling changes, so keyed outputs are regenerated
 SOURCES = ("mocap", "ik", "resampled")
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -34,3 +35,31 @@ def test_the_cli_and_the_library_do_not_load_numba_or_pyav_until_used():
     )
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "[]"
+
+
+# What a worker runs after ``compile-kernels``: both LGB methods through resample, with the
+# argument types the pipeline passes; then each compiled LGB loop's numba statistics.
+_WORKER = """
+from synthesis.demo_actor import generate_clip
+from synthesis.resample import emotion_trajectories, resample_trajectories
+from synthesis.lgb_kernels import lgb_dynamic_compiled, lgb_generate_compiled
+
+inputs = emotion_trajectories([generate_clip(a, "neutral", rng=0) for a in ("wave", "walk")])
+for method in ("dynamic", "paper"):
+    resample_trajectories(inputs, 300, rng=0, method=method)
+for kernel in (lgb_dynamic_compiled, lgb_generate_compiled):
+    print(kernel.__name__, len(kernel.stats.cache_hits), len(kernel.stats.cache_misses))
+"""
+
+
+def test_a_worker_after_compile_kernels_compiles_no_lgb_kernel(tmp_path):
+    # a cache of its own, empty: the command must fill it with what the pipeline calls
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
+    run = {"cwd": ROOT, "capture_output": True, "text": True, "timeout": 900, "check": False, "env": env}
+    out = subprocess.run([sys.executable, "-m", "synthesis", "compile-kernels"], **run)
+    assert out.returncode == 0, out.stderr
+    out = subprocess.run([sys.executable, "-c", _WORKER], **run)
+    assert out.returncode == 0, out.stderr
+    stats = {name: (int(hits), int(misses)) for name, hits, misses in map(str.split, out.stdout.splitlines())}
+    # loaded from the cache (a hit), never compiled again in the worker (no miss)
+    assert stats == {"lgb_dynamic_compiled": (1, 0), "lgb_generate_compiled": (1, 0)}

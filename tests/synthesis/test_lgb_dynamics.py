@@ -21,6 +21,7 @@ from synthesis.dynamics import (
     meets_targets,
 )
 from synthesis.lgb_dynamic import lgb_dynamic_fit, lgb_dynamic_generate
+from synthesis.lgb_index import RADIUS_SAMPLE, radius_quantile_bound
 from synthesis.trajectories import TARGETS, Trajectories
 
 STYLES = ("angry", "happy", "normal", "sad", "tired")
@@ -142,6 +143,22 @@ def test_branches_are_drawn_not_always_the_first() -> None:
     model = lgb_dynamic_fit(frames, paths, k_min=1, k_max=3)
     out = lgb_dynamic_generate(model, 4000, rng=0, block=500, backend="numpy").frames
     assert (out[:, 0] < -0.5).mean() > 0.2 and (out[:, 0] > 0.5).mean() > 0.2
+
+
+def test_radius_is_the_median_neighbour_distance_sampled_above_the_sample_size() -> None:
+    from scipy.spatial import cKDTree
+
+    frames = np.cumsum(np.random.default_rng(5).normal(size=(4000, 3)), axis=0)
+    exact = lgb_dynamic_fit(frames, k_min=5, k_max=100, radius_sample=10**6)
+    assert exact.n_states > 2 * RADIUS_SAMPLE
+    everyone = cKDTree(exact.states).query(exact.states, k=[52])[0][:, 0]  # (5 + 100) // 2
+    assert exact.radius == np.median(everyone)  # every state: the full median, to the bit
+    sampled = lgb_dynamic_fit(frames, k_min=5, k_max=100)  # the default, a seeded sample
+    assert sampled.radius != exact.radius
+    assert sampled.radius == lgb_dynamic_fit(frames, k_min=5, k_max=100, rng=0).radius
+    bound = radius_quantile_bound(RADIUS_SAMPLE)
+    low, high = np.quantile(everyone, [0.5 - bound, 0.5 + bound])
+    assert low <= sampled.radius <= high
 
 
 @pytest.mark.parametrize(

@@ -46,7 +46,7 @@ def test_unique_rows_rejects_floats() -> None:
 
 
 def test_radius_of_a_small_model_is_the_full_median(demo_states: list[np.ndarray]) -> None:
-    model = lgb_fit(demo_states[0][:3000], n_candidates=0)
+    model = lgb_fit(demo_states[0][:1400], n_candidates=0)
     full = np.median(cKDTree(model.states).query(model.states, k=[75])[0])
     assert model.radius == full  # S below the sample: every state, to the bit
     assert global_radius(model.tree, model.states, 75) == full
