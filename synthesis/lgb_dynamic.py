@@ -73,7 +73,7 @@ from scipy.spatial import cKDTree
 
 from synthesis.lgb import LgbResult
 from synthesis.lgb_checks import _check_fit, _check_int, _walk_arguments
-from synthesis.lgb_index import RADIUS_SAMPLE, global_radius, unique_rows
+from synthesis.lgb_index import global_radius, unique_rows
 from synthesis.lgb_search import brute_force_query
 
 __all__ = ["METHODS_TEXT", "DynamicModel", "lgb_dynamic_fit", "lgb_dynamic_generate"]
@@ -155,7 +155,7 @@ def lgb_dynamic_fit(
     k_max: int = 100,
     rate_columns: Sequence[int] = (),
     velocity_weight: float = 1.0,
-    radius_sample: int = RADIUS_SAMPLE,
+    radius_sample: int | None = None,
     rng: np.random.Generator | int | None = 0,
 ) -> DynamicModel:
     """Collect the observed (state, successor) pairs with their velocities.
@@ -175,10 +175,15 @@ def lgb_dynamic_fit(
     velocity_weight : float
         Weight of the velocity against the position in the state distance (0 leaves it
         out of the distance; it is still stored).
-    radius_sample : int
+    radius_sample : int, optional
         Observed states whose ``(k_min + k_max) / 2``-th neighbour distance estimates the
-        global radius ``r0`` when there are more (every state below that; see
-        :mod:`synthesis.lgb_index`).
+        global radius ``r0`` when there are more (:mod:`synthesis.lgb_index`); default
+        every state. Not sampled by default, unlike :func:`synthesis.lgb.lgb_fit`: the
+        exact radius is most of the fit at 200 fps (0.4-1.4 s per process of 8,400 states,
+        ``bench/bench_lgb.py``), but a sample of 1,500 (1-5 % smaller a radius on that
+        data) met the dynamics targets of ``bench/bench_lgb_dynamics.py`` on 36 instead of
+        42 of the demo actor's 80 emotion x process x seed cases (seeds 11-14), and one
+        of 4,000 on 35.
     rng : numpy.random.Generator, int or None
         Draws that sample (a fixed seed by default: the same data give the same model).
 
@@ -213,9 +218,8 @@ def lgb_dynamic_fit(
     successors = frames[successor_frames]
     n_states = len(states)
     k_min, k_max = min(k_min, n_states), min(k_max, n_states)
-    # r0 as synthesis.lgb.lgb_fit: the exact k-th distances of every state cost 0.4-1.3 s
-    # per process at 8,400 states (12-18 dimensions), a sample of them a fraction of that
-    radius = global_radius(cKDTree(states), states, (k_min + k_max) // 2, sample=radius_sample, rng=rng)
+    sample = n_states if radius_sample is None else radius_sample  # r0 as synthesis.lgb.lgb_fit
+    radius = global_radius(cKDTree(states), states, (k_min + k_max) // 2, sample=sample, rng=rng)
     return DynamicModel(
         frames=frames,
         states=states,

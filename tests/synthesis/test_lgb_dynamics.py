@@ -145,17 +145,18 @@ def test_branches_are_drawn_not_always_the_first() -> None:
     assert (out[:, 0] < -0.5).mean() > 0.2 and (out[:, 0] > 0.5).mean() > 0.2
 
 
-def test_radius_is_the_median_neighbour_distance_sampled_above_the_sample_size() -> None:
+def test_radius_is_the_median_neighbour_distance_of_every_state_or_a_sample() -> None:
     from scipy.spatial import cKDTree
 
     frames = np.cumsum(np.random.default_rng(5).normal(size=(4000, 3)), axis=0)
-    exact = lgb_dynamic_fit(frames, k_min=5, k_max=100, radius_sample=10**6)
+    exact = lgb_dynamic_fit(frames, k_min=5, k_max=100)  # the default: every state
     assert exact.n_states > 2 * RADIUS_SAMPLE
     everyone = cKDTree(exact.states).query(exact.states, k=[52])[0][:, 0]  # (5 + 100) // 2
-    assert exact.radius == np.median(everyone)  # every state: the full median, to the bit
-    sampled = lgb_dynamic_fit(frames, k_min=5, k_max=100)  # the default, a seeded sample
+    assert exact.radius == np.median(everyone)  # the full median, to the bit
+    sampled = lgb_dynamic_fit(frames, k_min=5, k_max=100, radius_sample=RADIUS_SAMPLE)  # seeded
     assert sampled.radius != exact.radius
-    assert sampled.radius == lgb_dynamic_fit(frames, k_min=5, k_max=100, rng=0).radius
+    again = lgb_dynamic_fit(frames, k_min=5, k_max=100, radius_sample=RADIUS_SAMPLE, rng=0)
+    assert sampled.radius == again.radius
     bound = radius_quantile_bound(RADIUS_SAMPLE)
     low, high = np.quantile(everyone, [0.5 - bound, 0.5 + bound])
     assert low <= sampled.radius <= high
