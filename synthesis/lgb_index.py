@@ -25,10 +25,11 @@ radius is the median of the full computation up to six percentiles of the distan
 databases of the demo actor and the synthetic 200 fps emotion of ``bench/bench_lgb.py``,
 1-5 % in distance; ``tests/synthesis/test_lgb_index.py`` checks the bound on a database of
 the demo actor). The sample was 50,000 until the exact distances of every state proved
-to be most of the fit and of the whole dynamic LGB at 200 fps: a kd-tree query of the
-50th-75th neighbour costs 30-160 microseconds per state in the states' 6-18 dimensions
-(0.3-1.4 s per process of 8,400 states, ``bench/bench_lgb.py``), against the target of
-one second for the fit and generation of all four processes.
+to be most of the fit at 200 fps: a kd-tree query of the 75th neighbour costs 30-70
+microseconds per state in the paper's 6-9 dimensions (0.2-0.6 s per process of 8,400
+states, ``bench/bench_lgb.py``), against the target of one second for the fit and
+generation of all four processes. :func:`synthesis.lgb_dynamic.lgb_dynamic_fit` keeps
+every state by default (its docstring says why).
 """
 
 from __future__ import annotations
