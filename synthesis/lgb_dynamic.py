@@ -73,6 +73,7 @@ from scipy.spatial import cKDTree
 
 from synthesis.lgb import LgbResult
 from synthesis.lgb_checks import _check_fit, _check_int, _walk_arguments
+from synthesis.lgb_index import global_radius, unique_rows
 from synthesis.lgb_search import brute_force_query
 
 __all__ = ["METHODS_TEXT", "DynamicModel", "lgb_dynamic_fit", "lgb_dynamic_generate"]
@@ -154,6 +155,8 @@ def lgb_dynamic_fit(
     k_max: int = 100,
     rate_columns: Sequence[int] = (),
     velocity_weight: float = 1.0,
+    radius_sample: int | None = None,
+    rng: np.random.Generator | int | None = 0,
 ) -> DynamicModel:
     """Collect the observed (state, successor) pairs with their velocities.
 
@@ -172,6 +175,17 @@ def lgb_dynamic_fit(
     velocity_weight : float
         Weight of the velocity against the position in the state distance (0 leaves it
         out of the distance; it is still stored).
+    radius_sample : int, optional
+        Observed states whose ``(k_min + k_max) / 2``-th neighbour distance estimates the
+        global radius ``r0`` when there are more (:mod:`synthesis.lgb_index`); default
+        every state. Not sampled by default, unlike :func:`synthesis.lgb.lgb_fit`: the
+        exact radius is most of the fit at 200 fps (0.4-1.4 s per process of 8,400 states,
+        ``bench/bench_lgb.py``), but a sample of 1,500 (1-5 % smaller a radius on that
+        data) met the dynamics targets of ``bench/bench_lgb_dynamics.py`` on 36 instead of
+        42 of the demo actor's 80 emotion x process x seed cases (seeds 11-14), and one
+        of 4,000 on 35.
+    rng : numpy.random.Generator, int or None
+        Draws that sample (a fixed seed by default: the same data give the same model).
 
     Examples
     --------
@@ -191,7 +205,7 @@ def lgb_dynamic_fit(
     rows = [sliding_window_view(path, q + 1) for path in paths if path.size > q]
     if not rows:
         raise ValueError(f"no path is longer than {q} frames: no observed succession with a velocity")
-    windows = np.unique(np.concatenate(rows, axis=0), axis=0)
+    windows, _ = unique_rows(np.concatenate(rows, axis=0))  # np.unique's rows and order
     state_frames = np.ascontiguousarray(windows[:, -2::-1])  # newest first
     successor_frames = windows[:, -1]
     newest, before = frames[state_frames[:, 0]], frames[state_frames[:, 1]]
@@ -204,8 +218,8 @@ def lgb_dynamic_fit(
     successors = frames[successor_frames]
     n_states = len(states)
     k_min, k_max = min(k_min, n_states), min(k_max, n_states)
-    k_mid = (k_min + k_max) // 2
-    mid, _ = cKDTree(states).query(states, k=[k_mid])  # r0: as synthesis.lgb.lgb_fit
+    sample = n_states if radius_sample is None else radius_sample  # r0 as synthesis.lgb.lgb_fit
+    radius = global_radius(cKDTree(states), states, (k_min + k_max) // 2, sample=sample, rng=rng)
     return DynamicModel(
         frames=frames,
         states=states,
@@ -218,7 +232,7 @@ def lgb_dynamic_fit(
         order=order,
         k_min=k_min,
         k_max=k_max,
-        radius=float(np.median(mid)),
+        radius=radius,
         velocity_scale=scale,
     )
 
@@ -227,8 +241,7 @@ def _following(state_frames: np.ndarray, successor_frames: np.ndarray) -> dict[s
     """The states that can follow each state, grouped by their frames (see DynamicModel)."""
     n_states = len(state_frames)
     after = np.column_stack([successor_frames, state_frames[:, :-1]])
-    keys, inverse = np.unique(np.concatenate([state_frames, after]), axis=0, return_inverse=True)
-    inverse = inverse.reshape(-1)
+    keys, inverse = unique_rows(np.concatenate([state_frames, after]))
     own, wanted = inverse[:n_states], inverse[n_states:]
     rows = np.argsort(own, kind="stable")
     start = np.searchsorted(own[rows], np.arange(len(keys) + 1))
