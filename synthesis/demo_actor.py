@@ -49,6 +49,7 @@ import numpy as np
 
 from synthesis.bvh import write_bvh
 from synthesis.demo.actions import ACTIONS, LOCOMOTION, clip_duration, generate_angles
+from synthesis.demo.cast import ACTOR, ACTORS
 from synthesis.demo.emotions import EMOTIONS, STYLES, EmotionStyle
 from synthesis.demo.grounding import grounded_motion
 from synthesis.demo.skeleton import demo_skeleton
@@ -66,14 +67,10 @@ __all__ = [
     "write_demo_database",
 ]
 
-ACTOR = "demo"
 # Bumped whenever the generated motion changes, so that stored copies of the database (e.g.
 # the platform's seeded "demo actor" folder) can tell they are stale. 2: sagittal gait with
 # a step width, hip bow, pick from the floor, relaxedness set apart (issue 11).
 DEMO_ACTOR_VERSION = "2"
-# Body scale of each demo actor (1.0 = the documented 175 cm skeleton). A second, smaller
-# actor with its own random stream lets the paper's study 1 mix actors in every set.
-ACTORS = {"demo": 1.0, "demo-b": 0.92}
 METADATA_COLUMNS = ("file", "actor", "emotion", "action", "repetition", "fps", "n_frames", "duration_s")
 _MIN_DURATION, _MAX_DURATION = 4.0, 8.0  # seconds
 

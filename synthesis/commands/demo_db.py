@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import time
 
-from synthesis.demo_actor import ACTOR, ACTORS, write_demo_database
+from synthesis.demo.cast import ACTOR, ACTORS
 
 HELP = "write the procedural demo actor's BVH database and metadata.csv into OUTDIR"
 
@@ -39,6 +39,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from synthesis.demo_actor import write_demo_database  # heavy (SciPy): only when writing
+
     start = time.perf_counter()
     metadata = write_demo_database(
         args.outdir, repetitions=args.repetitions, seed=args.seed, fps=args.fps, actors=tuple(args.actors)
