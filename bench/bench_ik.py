@@ -54,7 +54,7 @@ sys.path.insert(0, str(ROOT))
 from synthesis import ik  # noqa: E402
 from synthesis.bvh import read_bvh  # noqa: E402
 from synthesis.chains import body_model, standing_frame  # noqa: E402
-from synthesis.ik import chain_solver, solver, sweep  # noqa: E402
+from synthesis.ik import chain_fk, chain_solver, solver, sweep  # noqa: E402
 from synthesis.kinematics import (  # noqa: E402
     forward_kinematics,
     local_transforms,
@@ -228,7 +228,7 @@ def _baseline(motion: Motion, n_frames: int) -> tuple[float, dict[str, np.ndarra
                 def residual(
                     theta, chain=chain, group=group, base_r=base_r, base_p=base_p, goal=goal, fixed=fixed
                 ):
-                    pos, _, _ = solver._chain_fk(
+                    pos, _, _ = chain_fk._chain_fk(
                         chain, theta[None], group, base_r, base_p, fixed, jacobian=False
                     )
                     return solver._residual(chain, pos, goal, chain.radius[group])[0][0]
@@ -246,7 +246,7 @@ def _baseline(motion: Motion, n_frames: int) -> tuple[float, dict[str, np.ndarra
                 dev = solver.deviations_of(chain, fit.x[None], group)
                 for s, i in enumerate(sweep._spec_paths(chain)):
                     block[:, chain.paths[g, i]] = chain.frames[g, i] @ dev[:, s] @ chain.axes_t[g, i]
-                pos, _, _ = solver._chain_fk(
+                pos, _, _ = chain_fk._chain_fk(
                     chain, fit.x[None], group, base_r, base_p, block[:, chain.paths[g]], jacobian=False
                 )
                 for t, name in enumerate(names):

@@ -192,6 +192,7 @@ def extract_trajectories(
     *,
     heading_invariant: bool = False,
     unit: str = "file unit",
+    transforms: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> Trajectories:
     """Extract the paper's target trajectories from a motion.
 
@@ -206,6 +207,11 @@ def extract_trajectories(
         world axes.
     unit : str
         Name of the file's length unit, recorded in the result (BVH does not store it).
+    transforms : tuple of arrays of shape (F, J, 3, 3) and (F, J, 3), optional
+        The motion's world rotations and positions
+        (:func:`synthesis.kinematics.global_transforms`), if the caller already has them:
+        the forward kinematics is then not run again (the IK reconstruction needs them
+        for its report too). Not checked against ``motion`` beyond their shapes.
 
     Returns
     -------
@@ -220,7 +226,16 @@ def extract_trajectories(
         chain_map = detect_chain_map(motion.skeleton)
     if chain_map.names != motion.skeleton.names:
         raise ValueError("`chain_map` was built for another skeleton")
-    rotations, positions = global_transforms(motion)
+    if transforms is None:
+        rotations, positions = global_transforms(motion)
+    else:
+        rotations, positions = transforms
+        n, j = motion.n_frames, motion.skeleton.n_joints
+        if np.shape(rotations) != (n, j, 3, 3) or np.shape(positions) != (n, j, 3):
+            raise ValueError(
+                f"`transforms` must have shapes ({n}, {j}, 3, 3) and ({n}, {j}, 3), "
+                f"got {np.shape(rotations)} and {np.shape(positions)}"
+            )
     pelvis = chain_map["pelvis"]
     root_positions = positions[:, pelvis]
     if heading_invariant:

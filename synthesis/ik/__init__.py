@@ -241,7 +241,7 @@ def solve_ik(
         The body model of ``skeleton`` and ``chain_map``, if already built (then
         ``limits`` and ``reference`` are not used).
     backend : {"numba", "numpy"}
-        ``"numba"``: the compiled damped least squares (:mod:`synthesis.ik.kernels`);
+        ``"numba"``: the compiled damped least squares (:mod:`synthesis.ik.lm_kernel`);
         ``"numpy"``: the batched numpy reference. They agree to rounding.
 
     Returns
@@ -385,8 +385,11 @@ def reconstruct(
         raise TypeError(f"`motion` must be a Motion, got {type(motion).__name__}")
     skeleton = motion.skeleton
     chain_map = detect_chain_map(skeleton) if chain_map is None else chain_map
-    trajectories = extract_trajectories(motion, chain_map)
     rotations, translations = local_transforms(motion)
+    # the capture's world transforms, computed once: the trajectories and the report's
+    # joint positions both come from them
+    world = global_from_local(skeleton, rotations, translations)
+    trajectories = extract_trajectories(motion, chain_map, transforms=world)
     try:
         model = body_model(skeleton, chain_map, limits=limits)
     except ValueError:  # a rest pose that is not standing: use the recording's own
@@ -402,9 +405,7 @@ def reconstruct(
         translations=translations if moving else None,
         **options,
     )
-    # the capture's joint positions from the transforms read above (not read twice)
-    original = global_from_local(skeleton, rotations, translations)[1]
-    report = _report(original, forward_kinematics(result.motion), motion, chain_map)
+    report = _report(world[1], forward_kinematics(result.motion), motion, chain_map)
     report.update(
         n_frames=motion.n_frames,
         frames_per_second=result.frames_per_second,

@@ -1,6 +1,9 @@
-"""The per-chain batched solver of :mod:`synthesis.ik`: chain kinematics and damped
-least squares with a null-space posture prior, inside the joint limits.
+"""The per-chain batched solver of :mod:`synthesis.ik`: damped least squares with a
+null-space posture prior, inside the joint limits (the numpy reference, and the dispatch
+to the compiled loop of :mod:`synthesis.ik.lm_kernel`).
 
+The chain kinematics and Jacobian are in :mod:`synthesis.ik.chain_fk`, the swing cap in
+:mod:`synthesis.ik.swing_cap`, the arms' closed-form start in :mod:`synthesis.ik.limb_guess`.
 See the package docstring of :mod:`synthesis.ik` for the method.
 """
 
@@ -8,13 +11,14 @@ from __future__ import annotations
 
 import numpy as np
 
+from synthesis.ik.chain_fk import _chain_fk, deviations_of
 from synthesis.ik.chain_solver import (
     TARGET_ROLES,
     TARGET_WEIGHTS,
     ChainSolver,
     chain_solvers,
 )
-from synthesis.rotations import exp_and_left_jacobian, rot_y, rotation_exp, wrap_angle
+from synthesis.ik.swing_cap import _MAX_SWING, _cap_columns, _cap_swing
 
 __all__ = [
     "BACKENDS",
@@ -42,88 +46,11 @@ _SPHERE_SLACK_NEAR = 0.08
 _STANDING_SHARE = 0.1
 _STEP_TOL = 1e-2  # radians: a posture is settled when no angle moves more
 _STRAGGLER_ITER, _STRAGGLERS = 8, 0.02
-_MAX_SWING = np.radians(170.0)  # longest swing of a joint, whatever its box allows
 # Stall test: a posture whose cost is still above the acceptance level stops after
 # _STALL_STEPS kept steps in a row, each lowering the cost by at most _STALL_TOL of it.
 # Targets out of reach (re-sampled effectors that drift apart) never pass the
 # convergence test and used all their iterations; reachable ones reach ``accept`` first.
 _STALL_TOL, _STALL_STEPS = 1e-3, 5
-
-
-# --------------------------------------------------------------------------- kinematics
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``np.cross`` over the last axis without its axis bookkeeping (it dominates here)."""
-    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
-    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
-
-
-def _deviations(chain: ChainSolver, theta: np.ndarray, *, jacobian: bool):
-    """Deviation rotations (B, S, 3, 3) of angles (B, n), all joints at once, with the
-    swings (B, S, 3, 3) and their left Jacobians (None unless ``jacobian``)."""
-    padded = np.concatenate([theta, np.zeros((len(theta), 1))], axis=1)
-    swing_vec = padded[:, chain.swing_cols]  # (B, S, 3) = (x, 0, z)
-    if jacobian:
-        swing, jl = exp_and_left_jacobian(swing_vec)
-    else:
-        swing, jl = rotation_exp(swing_vec), None
-    return swing @ rot_y(padded[:, chain.twist_cols]), swing, jl
-
-
-def _chain_fk(
-    chain: ChainSolver,
-    theta: np.ndarray,
-    group: np.ndarray,
-    base_r: np.ndarray,
-    base_p: np.ndarray,
-    fixed: np.ndarray,
-    *,
-    jacobian: bool,
-    offsets: np.ndarray | None = None,
-):
-    """Target positions (B, T, 3) of a batch of chain postures, and their Jacobian.
-
-    theta (B, n) angles, group (B,) index into the chain's groups, base_r (B, 3, 3) and
-    base_p (B, 3) the base frame, fixed (B, P, 3, 3) local rotations of the path joints the
-    chain does not move, offsets (B, P, 3) each posture's bone offsets along the path
-    (default: the rest offsets; a file's per-frame translations otherwise). The Jacobian
-    has shape (B, T, 3, n); the deviations (B, S, 3, 3) come third. The rotations of all
-    joints are computed in one batch, so only the products down the path loop over
-    joints (numpy call overhead, not arithmetic, is the cost at these sizes).
-    """
-    b = len(theta)
-    frames, axes_t = chain.frames[group], chain.axes_t[group]
-    offsets = chain.offsets[group] if offsets is None else offsets
-    devs, swing, jl = _deviations(chain, theta, jacobian=jacobian)
-    n_joints = len(chain.slices)
-    rot = [None] * len(chain.path_parent)
-    pos = [None] * len(chain.path_parent)
-    joint_pos = np.empty((b, n_joints, 3))
-    joint_frame = np.empty((b, n_joints, 3, 3))
-    for i, k in enumerate(chain.path_parent):
-        parent_r = base_r if k < 0 else rot[k]
-        parent_p = base_p if k < 0 else pos[k]
-        pos[i] = parent_p + (parent_r @ offsets[:, i, :, None])[..., 0]
-        s = chain.path_spec[i]
-        if s < 0:
-            rot[i] = parent_r @ fixed[:, i]
-            continue
-        frame = parent_r @ frames[:, i]
-        rot[i] = frame @ devs[:, s] @ axes_t[:, i]
-        joint_pos[:, s], joint_frame[:, s] = pos[i], frame
-    target_pos = np.stack([pos[t] for t in chain.target_path], axis=1)
-    if not jacobian:
-        return target_pos, None, devs
-    # angular velocity of each angle: a swing's is the frame's left-Jacobian column (x or
-    # z), a twist's the bone axis of the swung frame
-    with_jl, with_swing = joint_frame @ jl, joint_frame @ swing
-    omega = np.stack([with_jl[..., :, 0], with_jl[..., :, 2], with_swing[..., :, 1]], axis=2)
-    omega = omega[:, chain.col_joint, chain.col_kind]  # (B, n, 3)
-    lever = (target_pos[:, None] - joint_pos[:, chain.col_joint, None]) * chain.moves[chain.col_joint][
-        None, :, :, None
-    ]  # (B, n, T, 3)
-    jac = _cross(omega[:, :, None, :], lever)
-    return target_pos, np.ascontiguousarray(jac.transpose(0, 2, 3, 1)), devs
 
 
 # --------------------------------------------------------------------------- solver
@@ -234,7 +161,7 @@ def solve_postures(
         steps in a row that each lower its cost by at most this share (0: never;
         default :data:`_STALL_TOL`).
     backend : {"numba", "numpy"}
-        ``"numba"`` runs the compiled loop of :mod:`synthesis.ik.kernels` (the same
+        ``"numba"`` runs the compiled loop of :mod:`synthesis.ik.lm_kernel` (the same
         algorithm and schedule, equal to rounding); ``"numpy"`` the batched numpy code
         below, the reference the compiled one is tested against.
 
@@ -361,16 +288,6 @@ def _check_backend(backend: str) -> None:
         raise ValueError(f"`backend` must be one of {BACKENDS}, got {backend!r}")
 
 
-def _cap_columns(chain: ChainSolver) -> np.ndarray:
-    """Columns ``(x, z)`` (C, 2) of the swings :func:`_cap_swing` caps."""
-    cols = [
-        (chain.slices[s].start + axes.index(0), chain.slices[s].start + axes.index(1))
-        for s, axes in enumerate(chain.dof_axes)
-        if 0 in axes and 1 in axes
-    ]
-    return np.array(cols, dtype=np.int64).reshape(-1, 2)
-
-
 def _solve_compiled(
     chain: ChainSolver,
     theta0: np.ndarray,
@@ -394,7 +311,7 @@ def _solve_compiled(
     stall_tol: float,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """:func:`solve_postures` through the compiled kernel (same arguments, gathered)."""
-    from synthesis.ik.kernels import solve_postures_compiled  # heavy: loads numba
+    from synthesis.ik.lm_kernel import solve_postures_compiled  # heavy: loads numba
 
     f64 = np.float64
 
@@ -442,138 +359,3 @@ def _solve_compiled(
         float(stall_tol),
         int(_STALL_STEPS),
     )
-
-
-def _cap_swing(chain: ChainSolver, theta: np.ndarray) -> np.ndarray:
-    """Shorten swings longer than :data:`_MAX_SWING` (in place; returns ``theta``).
-
-    The limit box on ``(x, z)`` has corners beyond a half turn, where the swing-twist
-    angles of a rotation stop being unique; capping the swing keeps every output
-    posture's angles the ones the box checked. The cap moves the swing towards zero
-    along its own direction, so it never leaves the box (which contains zero).
-    """
-    for s, axes in enumerate(chain.dof_axes):
-        if 0 in axes and 1 in axes:
-            cols = [chain.slices[s].start + axes.index(0), chain.slices[s].start + axes.index(1)]
-            swing = theta[:, cols]
-            norm = np.linalg.norm(swing, axis=1, keepdims=True)
-            theta[:, cols] = swing * np.minimum(1.0, _MAX_SWING / np.maximum(norm, 1e-12))
-    return theta
-
-
-def deviations_of(chain: ChainSolver, theta: np.ndarray, group: np.ndarray) -> np.ndarray:
-    """Deviation rotations (B, S, 3, 3) of a chain's angles (B, n)."""
-    del group  # the angle layout is the same for every group
-    return _deviations(chain, theta, jacobian=False)[0]
-
-
-# --------------------------------------------------------------------------- initial guess
-def limb_guess(
-    chain: ChainSolver,
-    group: np.ndarray,
-    base_r: np.ndarray,
-    base_p: np.ndarray,
-    goal: np.ndarray,
-    theta: np.ndarray,
-    offsets: np.ndarray | None = None,
-) -> np.ndarray:
-    """Closed-form starting angles of a limb whose middle joint is a target (the arm).
-
-    The joints before the ball joint keep ``theta`` (the clavicle its standing angles);
-    the ball joint (shoulder: ``x, z, twist``) swings its bone onto the middle target
-    (the elbow) by the shortest rotation, and with its twist and the hinge's bend (the
-    elbow's ``x``) the next bone points at the tip target (the hand). The solver then
-    only settles the small share the clavicle takes, so a posture far from standing
-    never starts in another branch (an upper arm twisted the other way round).
-
-    Parameters
-    ----------
-    chain : ChainSolver
-    group : int array of shape (B,)
-    base_r, base_p : arrays of shape (B, 3, 3) and (B, 3)
-        Frame of the chain's base (pelvis frame, file unit).
-    goal : array of shape (B, T, 3)
-        Target positions, in the order of the chain's targets.
-    theta : array of shape (B, n), radians
-        Angles of the joints before the ball joint; the rest is overwritten.
-    offsets : array of shape (B, P, 3), optional, file unit
-        Bone offsets along the path (default: the rest offsets).
-
-    Returns
-    -------
-    array of shape (B, n), radians, clipped to the limits
-        ``theta`` unchanged for a chain of another shape (the legs, the torso).
-    """
-    theta = np.array(theta, dtype=np.float64)
-    ball, hinge = len(chain.slices) - 2, len(chain.slices) - 1
-    if len(chain.slices) < 2 or chain.dof_axes[ball] != (0, 1, 2) or chain.dof_axes[hinge] != (0,):
-        return theta
-    i_ball = int(np.flatnonzero(chain.path_spec == ball)[0])
-    i_hinge = int(np.flatnonzero(chain.path_spec == hinge)[0])
-    if list(chain.path_parent[i_hinge : i_hinge + 1]) != [i_ball]:
-        return theta
-    mid = [t for t, i in enumerate(chain.target_path) if i == i_hinge]
-    tip = [t for t, i in enumerate(chain.target_path) if chain.path_parent[i] == i_hinge]
-    if not mid or not tip:
-        return theta
-    # frames down to the ball joint's parent, with the joints before it at ``theta``
-    _, _, devs = _chain_fk(
-        chain,
-        theta,
-        group,
-        base_r,
-        base_p,
-        np.tile(np.eye(3), (len(theta), len(chain.path_parent), 1, 1)),
-        jacobian=False,
-        offsets=offsets,
-    )
-    frames, axes_t = chain.frames[group], chain.axes_t[group]
-    offsets = chain.offsets[group] if offsets is None else offsets
-    rot, pos = base_r, base_p
-    for i in _ancestors(chain, i_ball):
-        pos = pos + np.einsum("bij,bj->bi", rot, offsets[:, i])
-        s = chain.path_spec[i]
-        if s < 0:  # a joint the chain does not move above the ball joint: no guess
-            return theta
-        rot = rot @ frames[:, i] @ devs[:, s] @ axes_t[:, i]
-    shoulder = pos + np.einsum("bij,bj->bi", rot, offsets[:, i_ball])
-    frame = rot @ frames[:, i_ball]  # the ball joint's neutral anatomical frame
-    to_mid = np.einsum("bji,bj->bi", frame, goal[:, mid[0]] - shoulder)
-    d = to_mid / np.maximum(np.linalg.norm(to_mid, axis=1, keepdims=True), 1e-12)
-    # shortest swing taking the bone axis y onto d: axis e_y x d = (d_z, 0, -d_x)
-    sin_a = np.hypot(d[:, 0], d[:, 2])
-    angle = np.minimum(np.arctan2(sin_a, d[:, 1]), _MAX_SWING)
-    sx = np.where(sin_a > 1e-9, d[:, 2] / np.maximum(sin_a, 1e-12), 0.0) * angle
-    sz = np.where(sin_a > 1e-9, -d[:, 0] / np.maximum(sin_a, 1e-12), 0.0) * angle
-    swing = rotation_exp(np.stack([sx, np.zeros_like(sx), sz], axis=-1))
-    to_tip = np.einsum("bji,bj->bi", frame, goal[:, tip[0]] - goal[:, mid[0]])
-    h = np.einsum("bji,bj->bi", swing, to_tip)  # in the swung frame, before the twist
-    h = h / np.maximum(np.linalg.norm(h, axis=1, keepdims=True), 1e-12)
-    # the hinge bends the next bone in the plane M (0, cos x, sin x), M its frame in the
-    # ball joint's; the twist (about y) keeps the y component, which fixes the bend
-    m = axes_t[:, i_ball] @ frames[:, i_hinge]
-    amp = np.hypot(m[:, 1, 1], m[:, 1, 2])
-    phase = np.arctan2(m[:, 1, 2], m[:, 1, 1])
-    spread = np.arccos(np.clip(h[:, 1] / np.maximum(amp, 1e-12), -1.0, 1.0))
-    sl_b, sl_h = chain.slices[ball], chain.slices[hinge]
-    lo, hi = chain.lower[group][:, sl_h.start], chain.upper[group][:, sl_h.start]
-    candidates = np.stack([phase + spread, phase - spread], axis=1)
-    outside = np.maximum(lo[:, None] - candidates, 0.0) + np.maximum(candidates - hi[:, None], 0.0)
-    bend = candidates[np.arange(len(theta)), np.argmin(outside, axis=1)]
-    w = np.einsum("bij,bj->bi", m, np.stack([np.zeros_like(bend), np.cos(bend), np.sin(bend)], axis=-1))
-    twist = wrap_angle(np.arctan2(h[:, 0], h[:, 2]) - np.arctan2(w[:, 0], w[:, 2]))
-    # a straight limb has no bend plane: no twist then
-    twist = np.where(np.hypot(h[:, 0], h[:, 2]) > 1e-3, twist, 0.0)
-    theta[:, sl_b] = np.stack([sx, sz, twist], axis=-1)
-    theta[:, sl_h.start] = bend
-    return _cap_swing(chain, np.clip(theta, chain.lower[group], chain.upper[group]))
-
-
-def _ancestors(chain: ChainSolver, i: int) -> list[int]:
-    """Path positions above path joint ``i``, base side first."""
-    out = []
-    k = int(chain.path_parent[i])
-    while k >= 0:
-        out.append(k)
-        k = int(chain.path_parent[k])
-    return out[::-1]

@@ -11,8 +11,10 @@ import numpy as np
 from scipy.ndimage import gaussian_filter1d, median_filter
 
 from synthesis.chains import BodyModel
+from synthesis.ik.chain_fk import deviations_of
 from synthesis.ik.chain_solver import _SPHERES, TARGET_ROLES, ChainSolver, chain_solvers, sphere_radii
-from synthesis.ik.solver import _STANDING_SHARE, deviations_of, limb_guess, solve_postures
+from synthesis.ik.limb_guess import limb_guess
+from synthesis.ik.solver import _STANDING_SHARE, solve_postures
 
 __all__ = ["PostureSolution", "solve_in_pelvis_frame"]
 
@@ -191,7 +193,7 @@ def _frame_fk(state: _State, block: np.ndarray, frames: np.ndarray) -> tuple[np.
     offsets = None if state.offsets is None else state.offsets[frames]
     if state.options["backend"] == "numpy":
         return _pelvis_frame_fk(state.model, block, state.below, offsets)
-    from synthesis.ik.kernels import pelvis_frame_fk  # heavy: loads numba
+    from synthesis.ik.fk_kernels import pelvis_frame_fk  # heavy: loads numba
 
     skeleton = state.model.skeleton
     return pelvis_frame_fk(
@@ -208,7 +210,7 @@ def _chain_rotations(state: _State, chain: ChainSolver, theta: np.ndarray, group
     if state.options["backend"] == "numpy":
         dev = deviations_of(chain, theta, group)
         return chain.frames[group][:, spec_path] @ dev @ chain.axes_t[group][:, spec_path]
-    from synthesis.ik.kernels import chain_local_rotations  # heavy: loads numba
+    from synthesis.ik.fk_kernels import chain_local_rotations  # heavy: loads numba
 
     return chain_local_rotations(
         np.ascontiguousarray(theta),

@@ -9,7 +9,7 @@ import pytest
 
 from synthesis.bvh import read_bvh, write_bvh
 from synthesis.chains import body_model, standing_frame
-from synthesis.ik import TARGET_ROLES, reconstruct, solve_ik
+from synthesis.ik import TARGET_ROLES, reconstruct, reconstruction_report, solve_ik
 from synthesis.kinematics import forward_kinematics, local_transforms
 from synthesis.mapping import detect_chain_map
 from synthesis.postures import joint_angles
@@ -224,3 +224,25 @@ def test_a_skeleton_without_a_standing_rest_pose_needs_a_reference(bandai_motion
     traj = extract_trajectories(bandai_motion)
     with pytest.raises(ValueError, match="reference"):
         solve_ik(traj, bandai_motion.skeleton)
+
+
+def test_reconstruct_report_equals_the_reference_path_bit_for_bit(bandai_motions, bandai_reconstructions):
+    """``reconstruct`` computes the capture's forward kinematics once and hands it to the
+    trajectories and the report; the reference path runs each on its own."""
+    for name in list(bandai_motions)[:4]:
+        motion = bandai_motions[name]
+        rebuilt, report = bandai_reconstructions[name]
+        chain_map = detect_chain_map(motion.skeleton)
+        model = body_model(motion.skeleton, chain_map, reference=_reference(motion)[1])
+        rotations, translations = local_transforms(motion)
+        result = solve_ik(
+            extract_trajectories(motion, chain_map),
+            motion.skeleton,
+            chain_map,
+            model=model,
+            translations=translations,
+        )
+        np.testing.assert_array_equal(rebuilt.values, result.motion.values)
+        assert reconstruction_report(motion, rebuilt, chain_map) == {
+            k: report[k] for k in ("targets", "joints")
+        }

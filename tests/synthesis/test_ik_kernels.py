@@ -1,4 +1,4 @@
-"""Tests for synthesis/ik/kernels.py: each compiled kernel against its numpy reference.
+"""Tests for synthesis/ik/lm_kernel.py and fk_kernels.py: each compiled kernel against its numpy reference.
 
 Tolerances: the compiled loop takes the same decisions as the numpy one (accepted steps,
 frozen angles, stops), and the arithmetic differs only in the order of a few sums and
@@ -12,9 +12,10 @@ import numpy as np
 import pytest
 
 from synthesis.chains import body_model, standing_frame
-from synthesis.ik import kernels as compiled
+from synthesis.ik import fk_kernels as compiled
 from synthesis.ik import reconstruct, solve_ik
-from synthesis.ik.solver import chain_solvers, limb_guess, solve_postures
+from synthesis.ik.limb_guess import limb_guess
+from synthesis.ik.solver import chain_solvers, solve_postures
 from synthesis.ik.sweep import _descendants, _pelvis_frame_fk, _spec_paths
 from synthesis.kinematics import local_transforms
 from synthesis.mapping import detect_chain_map
@@ -171,7 +172,7 @@ def test_stall_test_leaves_reachable_postures_alone(bandai_motion, chain_index):
 
 
 def test_chain_local_rotations_compiled_matches_numpy(bandai_motion):
-    from synthesis.ik.solver import deviations_of
+    from synthesis.ik.chain_fk import deviations_of
 
     model, _, _ = _model_and_targets(bandai_motion)
     rng = np.random.default_rng(0)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from synthesis.kinematics import forward_kinematics
+from synthesis.kinematics import forward_kinematics, global_transforms
 from synthesis.mapping import detect_chain_map
 from synthesis.skeleton import Motion
 from synthesis.trajectories import TARGETS, Trajectories, extract_trajectories
@@ -142,3 +142,23 @@ def test_validation(bandai_motion, bandai_motions):
     )
     with pytest.raises(ValueError, match="`motion` has no frames"):
         extract_trajectories(empty)
+
+
+@pytest.mark.parametrize("heading_invariant", [False, True])
+def test_precomputed_transforms_give_the_same_trajectories_bit_for_bit(bandai_motions, heading_invariant):
+    for motion in list(bandai_motions.values())[:3]:
+        own = extract_trajectories(motion, heading_invariant=heading_invariant)
+        given = extract_trajectories(
+            motion, heading_invariant=heading_invariant, transforms=global_transforms(motion)
+        )
+        for name in TARGETS:
+            np.testing.assert_array_equal(given.targets[name], own.targets[name])
+        np.testing.assert_array_equal(given.root_positions, own.root_positions)
+        np.testing.assert_array_equal(given.root_rotations, own.root_rotations)
+        np.testing.assert_array_equal(given.frame_rotations, own.frame_rotations)
+
+
+def test_precomputed_transforms_of_the_wrong_shape_are_rejected(bandai_motion):
+    rotations, positions = global_transforms(bandai_motion)
+    with pytest.raises(ValueError, match="`transforms` must have shapes"):
+        extract_trajectories(bandai_motion, transforms=(rotations[1:], positions[1:]))
