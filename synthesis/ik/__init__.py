@@ -357,6 +357,17 @@ def _report(a: np.ndarray, b: np.ndarray, original: Motion, chain_map: ChainMap)
     return {"targets": targets, "joints": joints}
 
 
+def _joint_positions(motion: Motion) -> np.ndarray:
+    """World joint positions (F, J, 3) of ``motion``: :func:`forward_kinematics` with the
+    products down the skeleton compiled (:func:`synthesis.ik.fk_kernels.world_transforms`,
+    equal to rounding; numpy's per-joint stacked products cost a reconstruction 5 %)."""
+    from synthesis.ik.fk_kernels import world_transforms  # heavy: loads numba
+
+    rotations, translations = local_transforms(motion)
+    parents = np.asarray(motion.skeleton.parents, dtype=np.int64)
+    return world_transforms(parents, rotations, translations)[1]
+
+
 def reconstruct(
     motion: Motion, *, chain_map: ChainMap | None = None, limits: dict | str | None = None, **options
 ) -> tuple[Motion, dict]:
@@ -405,7 +416,7 @@ def reconstruct(
         translations=translations if moving else None,
         **options,
     )
-    report = _report(world[1], forward_kinematics(result.motion), motion, chain_map)
+    report = _report(world[1], _joint_positions(result.motion), motion, chain_map)
     report.update(
         n_frames=motion.n_frames,
         frames_per_second=result.frames_per_second,

@@ -14,7 +14,7 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["chain_local_rotations", "pelvis_frame_fk"]
+__all__ = ["chain_local_rotations", "pelvis_frame_fk", "world_transforms"]
 
 
 @njit(cache=True)
@@ -228,3 +228,29 @@ def chain_local_rotations(theta, group, swing_cols, twist_cols, frames, axes_t, 
             _matmul3(frames[g, i], dev, tmp)
             _matmul3(tmp, axes_t[g, i], out[f, s])
     return out
+
+
+@njit(cache=True)
+def world_transforms(parents, rotations, translations):
+    """World rotations (F, J, 3, 3) and positions (F, J, 3) from local rotations
+    (F, J, 3, 3) and translations (F, J, 3) of a skeleton whose ``parents`` (J,) precede
+    their children: the compiled :func:`synthesis.kinematics.global_from_local` (its
+    per-joint stacked products were a twentieth of a reconstruction; the sums are the
+    same, ``tests/synthesis/test_ik_kernels.py`` states the agreement)."""
+    n_frames, n_joints = rotations.shape[0], rotations.shape[1]
+    rot = np.empty_like(rotations)
+    pos = np.empty_like(translations)
+    for f in range(n_frames):
+        for j in range(n_joints):
+            p = parents[j]
+            if p < 0:
+                rot[f, j] = rotations[f, j]
+                pos[f, j] = translations[f, j]
+                continue
+            _matmul3(rot[f, p], rotations[f, j], rot[f, j])
+            t = translations[f, j]
+            for r in range(3):
+                pos[f, j, r] = pos[f, p, r] + (
+                    rot[f, p, r, 0] * t[0] + rot[f, p, r, 1] * t[1] + rot[f, p, r, 2] * t[2]
+                )
+    return rot, pos

@@ -304,10 +304,23 @@ def _smooth(state: _State, *, max_iter: int, frame_rate: float) -> None:
 
 
 def _median_in_time(theta: np.ndarray, size: int) -> np.ndarray:
-    """Running median over ``size`` frames (axis 0, edges repeated) of every column of
-    ``theta`` (F, ...): ``median_filter(theta, size=(size, 1, ...), mode="nearest")``
-    to the bit, one 1-D filter per column (scipy's 1-D path is several times faster
-    than its n-D one with a flat footprint)."""
+    """Running median over ``size`` (odd) frames (axis 0, edges repeated) of every column
+    of ``theta`` (F, ...): ``median_filter(theta, size=(size, 1, ...), mode="nearest")``
+    to the bit (an odd window's median is one of its elements), as one partition of all
+    windows: scipy's filter, one call per column, cost a reconstruction a thirtieth of
+    its time in call overhead (:func:`_median_in_time_reference` is that version)."""
+    if size % 2 != 1 or not 1 <= size:
+        raise ValueError(f"`size` must be a positive odd number, got {size!r}")
+    half = size // 2
+    columns = theta.reshape(len(theta), -1)
+    padded = np.concatenate([np.repeat(columns[:1], half, 0), columns, np.repeat(columns[-1:], half, 0)])
+    windows = np.lib.stride_tricks.sliding_window_view(padded, size, axis=0)  # (F, C, size)
+    return np.partition(windows, half, axis=-1)[..., half].reshape(theta.shape)
+
+
+def _median_in_time_reference(theta: np.ndarray, size: int) -> np.ndarray:
+    """:func:`_median_in_time` by scipy's 1-D median filter, column by column (the
+    reference it is tested against)."""
     columns = theta.reshape(len(theta), -1).T
     out = np.empty_like(columns)
     for k, column in enumerate(columns):

@@ -228,7 +228,8 @@ def test_a_skeleton_without_a_standing_rest_pose_needs_a_reference(bandai_motion
 
 def test_reconstruct_report_equals_the_reference_path_bit_for_bit(bandai_motions, bandai_reconstructions):
     """``reconstruct`` computes the capture's forward kinematics once and hands it to the
-    trajectories and the report; the reference path runs each on its own."""
+    trajectories and the report; the reference path runs each on its own. The motion is
+    the same to the bit, the report to rounding."""
     for name in list(bandai_motions)[:4]:
         motion = bandai_motions[name]
         rebuilt, report = bandai_reconstructions[name]
@@ -243,6 +244,13 @@ def test_reconstruct_report_equals_the_reference_path_bit_for_bit(bandai_motions
             translations=translations,
         )
         np.testing.assert_array_equal(rebuilt.values, result.motion.values)
-        assert reconstruction_report(motion, rebuilt, chain_map) == {
-            k: report[k] for k in ("targets", "joints")
-        }
+        # the report's FK of the rebuilt motion is compiled: equal to rounding
+        expected = reconstruction_report(motion, rebuilt, chain_map)
+        for kind in ("targets", "joints"):
+            assert expected[kind].keys() == report[kind].keys()
+            for joint, figures in expected[kind].items():
+                for stat, value in figures.items():
+                    assert report[kind][joint][stat] == pytest.approx(value, rel=1e-9, abs=1e-12), (
+                        joint,
+                        stat,
+                    )

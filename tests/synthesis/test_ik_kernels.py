@@ -1,4 +1,4 @@
-"""Tests for synthesis/ik/lm_kernel.py and fk_kernels.py: each compiled kernel against its numpy reference.
+"""Tests for synthesis/ik/lm_kernel.py and fk_kernels.py: each compiled kernel against numpy.
 
 Tolerances: the compiled loop takes the same decisions as the numpy one (accepted steps,
 frozen angles, stops), and the arithmetic differs only in the order of a few sums and
@@ -17,7 +17,7 @@ from synthesis.ik import reconstruct, solve_ik
 from synthesis.ik.limb_guess import limb_guess
 from synthesis.ik.solver import chain_solvers, solve_postures
 from synthesis.ik.sweep import _descendants, _pelvis_frame_fk, _spec_paths
-from synthesis.kinematics import local_transforms
+from synthesis.kinematics import global_from_local, local_transforms
 from synthesis.mapping import detect_chain_map
 from synthesis.trajectories import extract_trajectories
 
@@ -227,3 +227,16 @@ def demo_motion():
 
     motion = generate_clip("wave", "stress", rng=0)
     return motion.__class__(skeleton=motion.skeleton, frame_time=motion.frame_time, values=motion.values[::4])
+
+
+def test_world_transforms_compiled_matches_global_from_local(bandai_motions, demo_motion):
+    """numpy's stacked products go through BLAS (fused multiply-adds), so the two agree to
+    rounding, not to the bit: 1e-12 cm on positions of a few hundred cm."""
+    for motion in [*list(bandai_motions.values())[:5], demo_motion]:
+        rotations, translations = local_transforms(motion)
+        want_r, want_p = global_from_local(motion.skeleton, rotations, translations)
+        got_r, got_p = compiled.world_transforms(
+            np.asarray(motion.skeleton.parents, dtype=np.int64), rotations, translations
+        )
+        np.testing.assert_allclose(got_r, want_r, rtol=0, atol=1e-14)
+        np.testing.assert_allclose(got_p, want_p, rtol=0, atol=1e-12)

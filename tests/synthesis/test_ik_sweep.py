@@ -5,6 +5,8 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+import pytest
+from scipy.ndimage import median_filter
 
 from synthesis.ik import sweep
 from synthesis.mapping import detect_chain_map
@@ -42,3 +44,13 @@ def test_unreachable_targets_cost_a_few_batched_solves_not_one_per_frame(bandai_
     for name in ("head", "hand_l", "foot_l", "foot_r"):
         assert np.mean(missed.errors[name]) < np.mean(solved.errors[name]) + 0.05
     assert np.mean(missed.errors["hand_r"]) > 50.0
+
+
+@pytest.mark.parametrize(("size", "extra"), [(1, 40), (3, 40), (5, 40), (35, 40), (5, 0), (35, 1)])
+def test_median_in_time_is_scipys_median_filter_bit_for_bit(size, extra):
+    rng = np.random.default_rng(3)
+    theta = rng.normal(size=(size + extra, 2, 7))
+    theta[1:4] = theta[1]  # ties
+    fast = sweep._median_in_time(theta, size)
+    np.testing.assert_array_equal(fast, sweep._median_in_time_reference(theta, size))
+    np.testing.assert_array_equal(fast, median_filter(theta, size=(size, 1, 1), mode="nearest"))
