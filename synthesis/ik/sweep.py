@@ -128,7 +128,7 @@ def _solve_frames(
     for c, chain in enumerate(state.solvers):
         if c not in chains:
             continue
-        glob_r, glob_p = _frame_fk(state, block, frames)
+        glob_r, glob_p = _frame_fk(state, block, frames, _base_ancestry(state.model, state.below, chain))
         groups = len(chain.names)
         group = np.repeat(np.arange(groups), size)
         offsets = radius = None
@@ -187,18 +187,38 @@ def _solve_frames(
     state.local[frames] = block
 
 
-def _frame_fk(state: _State, block: np.ndarray, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`_pelvis_frame_fk` of the state's joints in ``frames`` (their postures
-    ``block``), compiled unless the backend is numpy."""
+def _base_ancestry(model: BodyModel, below: tuple[int, ...], chain: ChainSolver) -> tuple[int, ...]:
+    """The joints of ``below`` (the pelvis's descendants, :func:`_descendants`) on the way
+    to the chain's base joints, parents first:
+    the only ones whose frames a chain's solve reads (its bases' frames), so the FK before
+    each chain runs over these, not over the whole body (the legs' and the torso's base is
+    the pelvis itself: no joint at all). Each frame is computed by the same operations
+    as over the whole body, so the bases' frames are the same to the bit."""
+    parents = model.skeleton.parents
+    needed: set[int] = set()
+    for base in np.unique(chain.bases):
+        j = int(base)
+        while j >= 0 and j != model.pelvis:
+            needed.add(j)
+            j = int(parents[j])
+    return tuple(j for j in below if j in needed)
+
+
+def _frame_fk(
+    state: _State, block: np.ndarray, frames: np.ndarray, joints: tuple[int, ...] | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_pelvis_frame_fk` of ``joints`` (default: all the state's joints) in
+    ``frames`` (their postures ``block``), compiled unless the backend is numpy."""
+    joints = state.below if joints is None else joints
     offsets = None if state.offsets is None else state.offsets[frames]
     if state.options["backend"] == "numpy":
-        return _pelvis_frame_fk(state.model, block, state.below, offsets)
+        return _pelvis_frame_fk(state.model, block, joints, offsets)
     from synthesis.ik.fk_kernels import pelvis_frame_fk  # heavy: loads numba
 
     skeleton = state.model.skeleton
     return pelvis_frame_fk(
         np.ascontiguousarray(block),
-        np.asarray(state.below, dtype=np.int64),
+        np.asarray(joints, dtype=np.int64),
         np.asarray(skeleton.parents, dtype=np.int64),
         np.ascontiguousarray(skeleton.offsets[None] if offsets is None else offsets, dtype=np.float64),
     )

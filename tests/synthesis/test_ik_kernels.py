@@ -16,7 +16,7 @@ from synthesis.ik import fk_kernels as compiled
 from synthesis.ik import reconstruct, solve_ik
 from synthesis.ik.limb_guess import limb_guess
 from synthesis.ik.solver import chain_solvers, solve_postures
-from synthesis.ik.sweep import _descendants, _pelvis_frame_fk, _spec_paths
+from synthesis.ik.sweep import _base_ancestry, _descendants, _pelvis_frame_fk, _spec_paths
 from synthesis.kinematics import global_from_local, local_transforms
 from synthesis.mapping import detect_chain_map
 from synthesis.trajectories import extract_trajectories
@@ -240,3 +240,22 @@ def test_world_transforms_compiled_matches_global_from_local(bandai_motions, dem
         )
         np.testing.assert_allclose(got_r, want_r, rtol=0, atol=1e-14)
         np.testing.assert_allclose(got_p, want_p, rtol=0, atol=1e-12)
+
+
+def test_fk_over_the_bases_ancestry_gives_the_bases_frames_bit_for_bit(bandai_motion):
+    """The sweep runs the FK before a chain's solve only down to its base joints."""
+    model, rotations, _ = _model_and_targets(bandai_motion)
+    below = _descendants(model)
+    _, translations = local_transforms(bandai_motion)
+    parents = np.asarray(model.skeleton.parents, dtype=np.int64)
+    for chain in chain_solvers(model):
+        joints = _base_ancestry(model, below, chain)
+        assert len(joints) < len(below)
+        bases = np.unique(chain.bases)
+        full = _pelvis_frame_fk(model, rotations, below, translations)
+        part = _pelvis_frame_fk(model, rotations, joints, translations)
+        full_c = compiled.pelvis_frame_fk(rotations, np.array(below, dtype=np.int64), parents, translations)
+        part_c = compiled.pelvis_frame_fk(rotations, np.array(joints, dtype=np.int64), parents, translations)
+        for a, b in ((full, part), (full_c, part_c)):
+            np.testing.assert_array_equal(a[0][:, bases], b[0][:, bases])
+            np.testing.assert_array_equal(a[1][:, bases], b[1][:, bases])
