@@ -29,7 +29,12 @@ solves of each (the repair pass adds one per frame of its longest run; times: th
 3 runs), once without the LM's stall test (the solver before it) and once with it, in the
 same run. Target: re-sampled within 1.5x of the capture.
 
-Run: ``.venv/bin/python bench/bench_ik.py [--baseline-frames 40] [--resample-only]``. Exits 0.
+``--whole-against TREE`` prints only the whole ``reconstruct`` rates of this checkout and of
+the library in ``TREE`` (e.g. main's, ``git archive main synthesis | tar -x -C /tmp/main``),
+passes alternated in separate processes, the best of 3 each.
+
+Run: ``.venv/bin/python bench/bench_ik.py [--baseline-frames 40] [--resample-only]
+[--whole-against TREE]``. Exits 0.
 """
 
 from __future__ import annotations
@@ -49,12 +54,15 @@ from scipy.optimize import least_squares  # noqa: E402
 from threadpoolctl import threadpool_limits  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+# ``--tree PATH``: import the library from another checkout (the baseline of
+# ``--whole-against``), read before the imports below
+CODE = Path(sys.argv[sys.argv.index("--tree") + 1]) if "--tree" in sys.argv[:-1] else ROOT
+sys.path.insert(0, str(CODE))
 
 from synthesis import ik  # noqa: E402
 from synthesis.bvh import read_bvh  # noqa: E402
 from synthesis.chains import body_model, standing_frame  # noqa: E402
-from synthesis.ik import chain_fk, chain_solver, solver, sweep  # noqa: E402
+from synthesis.ik import chain_solver, solver, sweep  # noqa: E402
 from synthesis.kinematics import (  # noqa: E402
     forward_kinematics,
     local_transforms,
@@ -204,6 +212,8 @@ def _model(motion: Motion, chain_map):
 def _baseline(motion: Motion, n_frames: int) -> tuple[float, dict[str, np.ndarray], Motion]:
     """Per-frame scipy least_squares on the first ``n_frames`` frames: (fps, errors,
     the solved motion)."""
+    from synthesis.ik import chain_fk
+
     chain_map = detect_chain_map(motion.skeleton)
     model = _model(motion, chain_map)
     traj = extract_trajectories(motion, chain_map)
@@ -352,6 +362,49 @@ def bench_resample(files: list) -> None:
     )
 
 
+def _whole_rates() -> dict[str, float]:
+    """Frames per CPU second of one pass of the whole ``reconstruct`` (with its report)
+    over the Bandai files and the demo clips, with the library of ``--tree``."""
+    sets = {"demo": [m for _, m in _demo_motions()]}
+    if BANDAI.is_dir():
+        sets["bandai"] = [read_bvh(p) for p in sorted(BANDAI.glob("*.bvh"))]
+    rates = {}
+    for name, motions in sets.items():
+        start = time.process_time()
+        for motion in motions:
+            ik.reconstruct(motion)
+        rates[name] = sum(m.n_frames for m in motions) / (time.process_time() - start)
+    return rates
+
+
+def bench_whole_against(baseline: Path, repeats: int = REPEATS) -> None:
+    """Whole ``reconstruct`` frames/CPU-s of this tree and of the ``baseline`` checkout
+    (e.g. ``git archive main synthesis | tar -x -C /tmp/main``), each pass in its own
+    process (two versions of the library cannot share one), alternated ``repeats``
+    times; the least time (highest rate) of each, with the load average of each pass."""
+    import json
+    import subprocess
+
+    runs: dict[str, list[tuple[dict[str, float], float]]] = {"baseline": [], "this tree": []}
+    for _ in range(repeats):
+        for label, tree in (("baseline", baseline), ("this tree", CODE)):
+            out = subprocess.run(
+                [sys.executable, __file__, "--whole-once", "--tree", str(tree)],
+                check=True,
+                capture_output=True,
+                text=True,
+            ).stdout.splitlines()[-1]
+            runs[label].append((json.loads(out), os.getloadavg()[0]))
+    for name in runs["baseline"][0][0]:
+        best = {label: max(r[name] for r, _ in passes) for label, passes in runs.items()}
+        loads = ", ".join(f"{load:.1f}" for passes in runs.values() for _, load in passes)
+        print(
+            f"whole reconstruct, {name}: {best['this tree']:,.0f} frames/CPU-s vs baseline "
+            f"{best['baseline']:,.0f} ({best['this tree'] / best['baseline']:.2f}x; best of {repeats} "
+            f"alternated passes each; load averages {loads}; target 5,000)"
+        )
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument(
@@ -363,9 +416,25 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--resample-files", type=int, default=4, help="Bandai files of the resample line")
     parser.add_argument("--resample-only", action="store_true", help="only the IK inside resample line")
+    parser.add_argument("--tree", type=Path, default=ROOT, help="checkout whose library is timed")
+    parser.add_argument(
+        "--whole-against",
+        type=Path,
+        metavar="TREE",
+        help="only the whole-reconstruct rates, against the library of another checkout",
+    )
+    parser.add_argument("--whole-once", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     with threadpool_limits(limits=1):
         _warm_up()
+        if args.whole_once:  # one pass of --whole-against, in its own process
+            import json
+
+            print(json.dumps(_whole_rates()))
+            return 0
+        if args.whole_against is not None:
+            bench_whole_against(args.whole_against)
+            return 0
         chosen = sorted(BANDAI.glob("*.bvh"))[:: max(1, 20 // max(args.resample_files, 1))][
             : args.resample_files
         ]
