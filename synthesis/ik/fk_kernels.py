@@ -180,9 +180,10 @@ def _jacobian(n, moves, col_joint, col_kind, pos_out, jac_out, work):
 @njit(cache=True)
 def pelvis_frame_fk(local, joints, parents, offsets):
     """Global rotations (B, J, 3, 3) and positions (B, J, 3) in the pelvis frame of
-    ``joints`` (pelvis descendants, parents first) from local rotations (B, J, 3, 3) and
-    bone offsets (B, J, 3), or (1, J, 3) for all frames; other joints are identity /
-    zero: the compiled ``sweep._pelvis_frame_fk``."""
+    ``joints`` (pelvis descendants, parents first; each one's parent is the pelvis or
+    listed before it, e.g. only the way down to a chain's base) from local rotations
+    (B, J, 3, 3) and bone offsets (B, J, 3), or (1, J, 3) for all frames; other joints are
+    identity / zero: the compiled ``sweep._pelvis_frame_fk``."""
     b, n_joints = local.shape[0], local.shape[1]
     rot = np.zeros((b, n_joints, 3, 3))
     pos = np.zeros((b, n_joints, 3))
