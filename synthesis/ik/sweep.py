@@ -11,8 +11,10 @@ import numpy as np
 from scipy.ndimage import gaussian_filter1d, median_filter
 
 from synthesis.chains import BodyModel
+from synthesis.ik.chain_fk import deviations_of
 from synthesis.ik.chain_solver import _SPHERES, TARGET_ROLES, ChainSolver, chain_solvers, sphere_radii
-from synthesis.ik.solver import _STANDING_SHARE, deviations_of, limb_guess, solve_postures
+from synthesis.ik.limb_guess import limb_guess
+from synthesis.ik.solver import _STANDING_SHARE, solve_postures
 
 __all__ = ["PostureSolution", "solve_in_pelvis_frame"]
 
@@ -126,7 +128,7 @@ def _solve_frames(
     for c, chain in enumerate(state.solvers):
         if c not in chains:
             continue
-        glob_r, glob_p = _frame_fk(state, block, frames)
+        glob_r, glob_p = _frame_fk(state, block, frames, _base_ancestry(state.model, state.below, chain))
         groups = len(chain.names)
         group = np.repeat(np.arange(groups), size)
         offsets = radius = None
@@ -185,18 +187,38 @@ def _solve_frames(
     state.local[frames] = block
 
 
-def _frame_fk(state: _State, block: np.ndarray, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`_pelvis_frame_fk` of the state's joints in ``frames`` (their postures
-    ``block``), compiled unless the backend is numpy."""
+def _base_ancestry(model: BodyModel, below: tuple[int, ...], chain: ChainSolver) -> tuple[int, ...]:
+    """The joints of ``below`` (the pelvis's descendants, :func:`_descendants`) on the way
+    to the chain's base joints, parents first:
+    the only ones whose frames a chain's solve reads (its bases' frames), so the FK before
+    each chain runs over these, not over the whole body (the legs' and the torso's base is
+    the pelvis itself: no joint at all). Each frame is computed by the same operations
+    as over the whole body, so the bases' frames are the same to the bit."""
+    parents = model.skeleton.parents
+    needed: set[int] = set()
+    for base in np.unique(chain.bases):
+        j = int(base)
+        while j >= 0 and j != model.pelvis:
+            needed.add(j)
+            j = int(parents[j])
+    return tuple(j for j in below if j in needed)
+
+
+def _frame_fk(
+    state: _State, block: np.ndarray, frames: np.ndarray, joints: tuple[int, ...] | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_pelvis_frame_fk` of ``joints`` (default: all the state's joints) in
+    ``frames`` (their postures ``block``), compiled unless the backend is numpy."""
+    joints = state.below if joints is None else joints
     offsets = None if state.offsets is None else state.offsets[frames]
     if state.options["backend"] == "numpy":
-        return _pelvis_frame_fk(state.model, block, state.below, offsets)
-    from synthesis.ik.kernels import pelvis_frame_fk  # heavy: loads numba
+        return _pelvis_frame_fk(state.model, block, joints, offsets)
+    from synthesis.ik.fk_kernels import pelvis_frame_fk  # heavy: loads numba
 
     skeleton = state.model.skeleton
     return pelvis_frame_fk(
         np.ascontiguousarray(block),
-        np.asarray(state.below, dtype=np.int64),
+        np.asarray(joints, dtype=np.int64),
         np.asarray(skeleton.parents, dtype=np.int64),
         np.ascontiguousarray(skeleton.offsets[None] if offsets is None else offsets, dtype=np.float64),
     )
@@ -208,7 +230,7 @@ def _chain_rotations(state: _State, chain: ChainSolver, theta: np.ndarray, group
     if state.options["backend"] == "numpy":
         dev = deviations_of(chain, theta, group)
         return chain.frames[group][:, spec_path] @ dev @ chain.axes_t[group][:, spec_path]
-    from synthesis.ik.kernels import chain_local_rotations  # heavy: loads numba
+    from synthesis.ik.fk_kernels import chain_local_rotations  # heavy: loads numba
 
     return chain_local_rotations(
         np.ascontiguousarray(theta),
@@ -302,10 +324,23 @@ def _smooth(state: _State, *, max_iter: int, frame_rate: float) -> None:
 
 
 def _median_in_time(theta: np.ndarray, size: int) -> np.ndarray:
-    """Running median over ``size`` frames (axis 0, edges repeated) of every column of
-    ``theta`` (F, ...): ``median_filter(theta, size=(size, 1, ...), mode="nearest")``
-    to the bit, one 1-D filter per column (scipy's 1-D path is several times faster
-    than its n-D one with a flat footprint)."""
+    """Running median over ``size`` (odd) frames (axis 0, edges repeated) of every column
+    of ``theta`` (F, ...): ``median_filter(theta, size=(size, 1, ...), mode="nearest")``
+    to the bit (an odd window's median is one of its elements), as one partition of all
+    windows: scipy's filter, one call per column, cost a reconstruction a thirtieth of
+    its time in call overhead (:func:`_median_in_time_reference` is that version)."""
+    if size % 2 != 1 or not 1 <= size:
+        raise ValueError(f"`size` must be a positive odd number, got {size!r}")
+    half = size // 2
+    columns = theta.reshape(len(theta), -1)
+    padded = np.concatenate([np.repeat(columns[:1], half, 0), columns, np.repeat(columns[-1:], half, 0)])
+    windows = np.lib.stride_tricks.sliding_window_view(padded, size, axis=0)  # (F, C, size)
+    return np.partition(windows, half, axis=-1)[..., half].reshape(theta.shape)
+
+
+def _median_in_time_reference(theta: np.ndarray, size: int) -> np.ndarray:
+    """:func:`_median_in_time` by scipy's 1-D median filter, column by column (the
+    reference it is tested against)."""
     columns = theta.reshape(len(theta), -1).T
     out = np.empty_like(columns)
     for k, column in enumerate(columns):

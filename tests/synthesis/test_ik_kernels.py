@@ -1,4 +1,4 @@
-"""Tests for synthesis/ik/kernels.py: each compiled kernel against its numpy reference.
+"""Tests for synthesis/ik/lm_kernel.py and fk_kernels.py: each compiled kernel against numpy.
 
 Tolerances: the compiled loop takes the same decisions as the numpy one (accepted steps,
 frozen angles, stops), and the arithmetic differs only in the order of a few sums and
@@ -12,11 +12,12 @@ import numpy as np
 import pytest
 
 from synthesis.chains import body_model, standing_frame
-from synthesis.ik import kernels as compiled
+from synthesis.ik import fk_kernels as compiled
 from synthesis.ik import reconstruct, solve_ik
-from synthesis.ik.solver import chain_solvers, limb_guess, solve_postures
-from synthesis.ik.sweep import _descendants, _pelvis_frame_fk, _spec_paths
-from synthesis.kinematics import local_transforms
+from synthesis.ik.limb_guess import limb_guess
+from synthesis.ik.solver import chain_solvers, solve_postures
+from synthesis.ik.sweep import _base_ancestry, _descendants, _pelvis_frame_fk, _spec_paths
+from synthesis.kinematics import global_from_local, local_transforms
 from synthesis.mapping import detect_chain_map
 from synthesis.trajectories import extract_trajectories
 
@@ -171,7 +172,7 @@ def test_stall_test_leaves_reachable_postures_alone(bandai_motion, chain_index):
 
 
 def test_chain_local_rotations_compiled_matches_numpy(bandai_motion):
-    from synthesis.ik.solver import deviations_of
+    from synthesis.ik.chain_fk import deviations_of
 
     model, _, _ = _model_and_targets(bandai_motion)
     rng = np.random.default_rng(0)
@@ -226,3 +227,35 @@ def demo_motion():
 
     motion = generate_clip("wave", "stress", rng=0)
     return motion.__class__(skeleton=motion.skeleton, frame_time=motion.frame_time, values=motion.values[::4])
+
+
+def test_world_transforms_compiled_matches_global_from_local(bandai_motions, demo_motion):
+    """numpy's stacked products go through BLAS (fused multiply-adds), so the two agree to
+    rounding, not to the bit: 1e-12 cm on positions of a few hundred cm."""
+    for motion in [*list(bandai_motions.values())[:5], demo_motion]:
+        rotations, translations = local_transforms(motion)
+        want_r, want_p = global_from_local(motion.skeleton, rotations, translations)
+        got_r, got_p = compiled.world_transforms(
+            np.asarray(motion.skeleton.parents, dtype=np.int64), rotations, translations
+        )
+        np.testing.assert_allclose(got_r, want_r, rtol=0, atol=1e-14)
+        np.testing.assert_allclose(got_p, want_p, rtol=0, atol=1e-12)
+
+
+def test_fk_over_the_bases_ancestry_gives_the_bases_frames_bit_for_bit(bandai_motion):
+    """The sweep runs the FK before a chain's solve only down to its base joints."""
+    model, rotations, _ = _model_and_targets(bandai_motion)
+    below = _descendants(model)
+    _, translations = local_transforms(bandai_motion)
+    parents = np.asarray(model.skeleton.parents, dtype=np.int64)
+    for chain in chain_solvers(model):
+        joints = _base_ancestry(model, below, chain)
+        assert len(joints) < len(below)
+        bases = np.unique(chain.bases)
+        full = _pelvis_frame_fk(model, rotations, below, translations)
+        part = _pelvis_frame_fk(model, rotations, joints, translations)
+        full_c = compiled.pelvis_frame_fk(rotations, np.array(below, dtype=np.int64), parents, translations)
+        part_c = compiled.pelvis_frame_fk(rotations, np.array(joints, dtype=np.int64), parents, translations)
+        for a, b in ((full, part), (full_c, part_c)):
+            np.testing.assert_array_equal(a[0][:, bases], b[0][:, bases])
+            np.testing.assert_array_equal(a[1][:, bases], b[1][:, bases])
