@@ -22,7 +22,7 @@ decomposition or left Jacobian. ``euler_to_matrix`` is numpy (elementary rotatio
 multiplied together): it matches ``Rotation.from_euler`` to 1e-15 and is about 5x faster
 on the Bandai shape (7,600 rotations: 5.5 ms against 30 ms); ``matrix_to_euler`` uses
 scipy, which handles gimbal lock carefully. The compiled IK kernels
-(:mod:`synthesis.ik.kernels`) repeat the exponential in scalar form, with the same series
+(:mod:`synthesis.ik.fk_kernels`) repeat the exponential in scalar form, with the same series
 near zero.
 """
 
