@@ -257,7 +257,7 @@ def test_with_workers_a_study_retry_covers_reports_and_power(
     failed = Report.objects.create(study=live_study, status=FAILED, error="ValueError: no data")
     Report.objects.create(study=live_study, status=DONE)
     lost = Report.objects.create(study=live_study, status=RUNNING)
-    _long_ago(Report, lost, tasks.build_report.name, field="created_at")
+    _long_ago(Report, lost, tasks.build_report.name)  # last changed before the build limit
     Study.objects.filter(pk=live_study.pk).update(power_result={"status": "failed", "error": "queue down"})
     live_study.refresh_from_db()
     with django_capture_on_commit_callbacks(execute=True):
