@@ -50,6 +50,15 @@ def _render(job_id: int) -> int:
     return os.getpid()
 
 
+def _shareable() -> bool:
+    """Whether child processes can work on what this process sees: not inside a transaction
+    (they would not see its rows, and closing the connection would end it), not an in-memory
+    SQLite database (a test's, which lives in this process only)."""
+    if connection.in_atomic_block:
+        return False
+    return not (connection.vendor == "sqlite" and connection.is_in_memory_db())
+
+
 def study_render_locally(
     *, study: Study, workers: int | None = None, on_done: Callable[[], None] | None = None
 ) -> LocalRenders:
@@ -58,8 +67,9 @@ def study_render_locally(
     Only when tasks run in-process (no broker): with workers, the queue spreads them already.
     Clips of re-sampled motion wait for their run and are left to the run's own sequence.
     ``on_done`` is called in this process after each render (a progress bar's refresh).
-    Each job's row says how it ended. An in-memory SQLite database (a test's) cannot be
-    shared with child processes, so there the renders run here, one after the other.
+    Each job's row says how it ended. Inside a transaction, or on an in-memory SQLite
+    database (a test's), child processes cannot share the work, so the renders run here, one
+    after the other.
     """
     on_done = on_done or (lambda: None)
     if not current_app.conf.task_always_eager:
@@ -74,7 +84,7 @@ def study_render_locally(
         .order_by("pk")
         .values_list("pk", flat=True)
     )
-    if workers == 1 or len(ids) < 2 or connection.vendor == "sqlite" and connection.is_in_memory_db():
+    if workers == 1 or len(ids) < 2 or not _shareable():
         pids = set()
         for pk in ids:
             pids.add(_render(pk))

@@ -39,3 +39,17 @@ def test_queued_renders_run_in_two_processes_and_every_clip_is_ready(demo_databa
         assert clip.checksum == file_sha256(media_path(clip.video.name))
     # Nothing left: a second call finds no work.
     assert study_render_locally(study=study, workers=2).renders == 0
+
+
+def test_inside_a_transaction_the_renders_stay_in_this_process(demo_database):
+    """Children would not see uncommitted rows, and closing the connection would end them."""
+    from django.db import transaction
+
+    study = demo_study_build(database=demo_database, slug="demo-atomic", size=(160, 120), enqueue=False)
+    with transaction.atomic():
+        result = study_render_locally(study=study, workers=2)
+        assert result == (10, 1)
+        assert connection.in_atomic_block  # the transaction is still open
+    assert set(StimulusJob.objects.filter(clip__group__study=study).values_list("status", flat=True)) == {
+        StimulusJob.Status.DONE
+    }
