@@ -161,7 +161,9 @@ def test_the_participant_page_allows_the_bucket_origin_only_in_s3_mode(
 
 def test_the_filesystem_csp_names_no_other_origin(client, live_study):
     csp = client.get(f"/s/{live_study.slug}/").headers.get("Content-Security-Policy", "")
-    assert "media-src 'self';" in csp and "img-src 'self' data:;" in csp
+    # By directive: django-csp does not keep one order (the last directive has no ";").
+    directives = {d.split()[0]: d.split()[1:] for d in csp.split(";") if d.strip()}
+    assert directives["media-src"] == ["'self'"] and directives["img-src"] == ["'self'", "data:"]
 
 
 def test_private_files_need_a_signature_from_the_admin(client, s3_media, demo_database, staff_user):

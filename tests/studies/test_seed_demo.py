@@ -22,6 +22,9 @@ def _seed(**options) -> tuple[str, str]:
 
 def test_the_demo_study_is_created_first_and_rendered_by_the_next_seed(settings, tmp_path):
     settings.VAR_DIR = tmp_path  # the experimenter's password file
+    # One render process, so that each render's line is seen (with two, two renders may end
+    # between redraws; tests/studies/test_local_render.py covers the processes).
+    settings.KINOPSIS_LOCAL_RENDER_WORKERS = 1
     out, err = _seed(defer_clips=True)
     study = Study.objects.get(slug="demo")
     jobs = StimulusJob.objects.filter(clip__group__study=study)
