@@ -131,7 +131,7 @@ def main() -> int:
             print(text)
             length = min(int(round(args.ik_seconds * fps)), args.frames)
             window = window_trajectories(resampled.trajectories, 0, length)
-            ik = solve_ik_like(window, motions[0], chain_map)
+            ik = solve_ik_like(window, motions[0], chain_map, performer=motions)
             after = extract_trajectories(ik.motion, chain_map, heading_invariant=True)
             text, met = _row(f"{method[:3]} IK", inputs, after, scale)
             totals[f"{method} IK"] += met

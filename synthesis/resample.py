@@ -382,20 +382,37 @@ class ResampledMotion:
 
 
 def solve_ik_like(
-    trajectories: Trajectories, template: Motion, chain_map: ChainMap, **ik_options
+    trajectories: Trajectories,
+    template: Motion,
+    chain_map: ChainMap,
+    *,
+    performer: Sequence[Motion] = (),
+    **ik_options,
 ) -> IKResult:
     """IK of new trajectories on ``template``'s skeleton.
 
     A skeleton whose rest pose is not standing (Bandai lays every bone along one axis)
-    takes its twist zeros from the template's most upright recorded frame.
+    takes its twist zeros from the template's most upright recorded frame. The torso's
+    prior pulls towards the performer's median spine curve and stays within their range
+    of motion (``habitual``, ``within_habit`` of :func:`synthesis.ik.solve_ik`), from
+    ``template`` and the ``performer`` recordings on the same skeleton (e.g. every input
+    of a re-sampling: the template alone, a walk, would cap a bow at a walk's trunk).
     """
     skeleton = template.skeleton
+    rotations = local_transforms(template)[0]
     try:
         body_model(skeleton, chain_map)
         reference = None
     except ValueError:
-        rotations = local_transforms(template)[0]
         reference = rotations[standing_frame(skeleton, chain_map, rotations)]
+    same = [  # the same joints in the same hierarchy: their local rotations compare
+        local_transforms(m)[0]
+        for m in performer
+        if m is not template
+        and m.skeleton.names == skeleton.names
+        and np.array_equal(m.skeleton.parents, skeleton.parents)
+    ]
+    ik_options = {"habitual": np.concatenate([rotations, *same]), "within_habit": True, **ik_options}
     return solve_ik(trajectories, skeleton, chain_map, reference=reference, **ik_options)
 
 
@@ -461,5 +478,5 @@ def resample_motions(
         lowpass_hz=lowpass_hz,
         method=method,
     )
-    ik = solve_ik_like(resampled.trajectories, motions[0], chain_maps[0], **ik_options)
+    ik = solve_ik_like(resampled.trajectories, motions[0], chain_maps[0], performer=motions, **ik_options)
     return ResampledMotion(motion=ik.motion, resampled=resampled, ik=ik, inputs=inputs)

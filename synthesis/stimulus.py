@@ -45,7 +45,7 @@ __all__ = [
     "resample_candidates",
 ]
 
-RESAMPLE_VERSION = "5"  # bump when the re-sampling changes, so keyed outputs are regenerated
+RESAMPLE_VERSION = "6"  # bump when the re-sampling changes, so keyed outputs are regenerated
 SOURCES = ("mocap", "ik", "resampled")
 
 
@@ -274,7 +274,7 @@ def resample_candidates(
     candidates = []
     for i, start in enumerate(starts):
         window = window_trajectories(long, int(start), length, step=step)
-        motion = solve_ik_like(window, motions[0], chain_maps[0]).motion
+        motion = solve_ik_like(window, motions[0], chain_maps[0], performer=motions).motion
         name = f"candidate-{i:02d}.bvh"
         write_bvh(motion, out_dir / name)
         candidates.append(

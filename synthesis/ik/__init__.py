@@ -17,9 +17,11 @@ body with one IK controller per chain of Figure 3 (:mod:`synthesis.chains`). Her
   Levenberg damping (a step is kept only if it does not raise the residual), and a
   posture prior projected onto the null space of the targets (Liegeois 1977), which
   settles the redundant angles (knee swivel, how the spine shares a bend, the clavicles)
-  without disturbing the targets. Each step is projected onto the joint-limit box (and
-  swings are capped below a half turn), so the output never leaves the limits; angles at
-  a limit that the targets push outwards are frozen for that step.
+  without disturbing the targets; given recordings of the performer, the spine's share
+  goes towards their median spine curve (:mod:`synthesis.ik.habitual`). Each step is
+  projected onto the joint-limit box (and swings are capped below a half turn), so the
+  output never leaves the limits; angles at a limit that the targets push outwards are
+  frozen for that step.
 - **Vectorised across frames** (:func:`solve_in_pelvis_frame`): by default every frame
   is solved in one batch from a closed-form start (the torso and legs standing, the arms
   with the shoulder swung onto the elbow target and the twist and elbow bend pointing the
@@ -52,6 +54,8 @@ import numpy as np
 
 from synthesis.chains import BodyModel, body_model, standing_frame
 from synthesis.ik.batch import reconstruct_many
+from synthesis.ik.habitual import habitual_torso
+from synthesis.ik.pelvis_lean import head_range, lean_pelvis
 from synthesis.ik.solver import (
     BACKENDS,
     TARGET_ROLES,
@@ -199,6 +203,8 @@ def solve_ik(
     translations: np.ndarray | None = None,
     model: BodyModel | None = None,
     backend: str = "numba",
+    habitual: np.ndarray | None = None,
+    within_habit: bool = False,
 ) -> IKResult:
     """Full-body motion from target trajectories, one IK controller per chain.
 
@@ -243,6 +249,16 @@ def solve_ik(
     backend : {"numba", "numpy"}
         ``"numba"``: the compiled damped least squares (:mod:`synthesis.ik.lm_kernel`);
         ``"numpy"``: the batched numpy reference. They agree to rounding.
+    habitual : array of shape (F', J, 3, 3), optional
+        Local rotations of recordings of the performer (any frames, e.g. the capture
+        the trajectories came from): the torso's prior pulls the spine joints towards
+        their median angles, the performer's habitual curve
+        (:func:`synthesis.ik.habitual.habitual_torso`), instead of a straight spine.
+    within_habit : bool
+        Also turn the pelvis by what the head's direction, seen from it, exceeds of the
+        ``habitual`` recordings' range (:func:`synthesis.ik.pelvis_lean.lean_pelvis`):
+        for generated targets, whose head and pelvis come from independent processes,
+        so a bow is taken at the hips rather than by a spine folded to its limits.
 
     Returns
     -------
@@ -275,6 +291,8 @@ def solve_ik(
     start = time.perf_counter()
     root_r = np.asarray(trajectories.root_rotations, dtype=np.float64)
     frame_r = np.asarray(trajectories.frame_rotations, dtype=np.float64)
+    if habitual is not None and within_habit:
+        root_r = lean_pelvis(root_r, trajectories.targets["head"], frame_r, head_range(model, habitual))
     to_pelvis = np.swapaxes(root_r, -1, -2) @ frame_r  # pelvis <- target frame
     targets = {name: np.einsum("fij,fj->fi", to_pelvis, trajectories.targets[name]) for name in TARGET_ROLES}
     if segment is None:
@@ -293,6 +311,7 @@ def solve_ik(
         frame_rate=1.0 / trajectories.frame_time,
         offsets=translations,
         backend=backend,
+        prior_to=None if habitual is None else {"torso": habitual_torso(model, habitual)},
     )
     local = solution.local
     root, translations = _place_pelvis(model, local, trajectories.root_positions, root_r, translations)
@@ -374,7 +393,9 @@ def reconstruct(
     """IK reconstruction of a motion from its own trajectories, with the error report.
 
     The twist zeros come from the motion's most upright frame
-    (:func:`synthesis.chains.standing_frame`) when the rest pose is not standing.
+    (:func:`synthesis.chains.standing_frame`) when the rest pose is not standing, and the
+    spine's prior from the motion's own median spine posture (``habitual`` of
+    :func:`solve_ik`).
 
     Parameters
     ----------
@@ -414,6 +435,7 @@ def reconstruct(
         chain_map,
         model=model,
         translations=translations if moving else None,
+        habitual=rotations,
         **options,
     )
     report = _report(world[1], _joint_positions(result.motion), motion, chain_map)

@@ -13,6 +13,7 @@ from scipy.ndimage import gaussian_filter1d, median_filter
 from synthesis.chains import BodyModel
 from synthesis.ik.chain_fk import deviations_of
 from synthesis.ik.chain_solver import _SPHERES, TARGET_ROLES, ChainSolver, chain_solvers, sphere_radii
+from synthesis.ik.habitual import prior_postures
 from synthesis.ik.limb_guess import limb_guess
 from synthesis.ik.solver import _STANDING_SHARE, solve_postures
 
@@ -103,6 +104,8 @@ class _State:
     # per-frame bone offsets (F, J, 3) and per chain sphere radii (F, G, T), None: at rest
     offsets: np.ndarray | None = None
     radius: list[np.ndarray] | None = None
+    # per chain (G, n): the posture the prior pulls towards, None: each chain's standing
+    prior_to: list[np.ndarray] | None = None
 
 
 def _solve_frames(
@@ -156,7 +159,8 @@ def _solve_frames(
             theta0 = np.concatenate([state.theta[c][frames - 1, g] for g in range(groups)])
         # the prior pulls a warm-started posture mostly towards its predecessor (least
         # joint velocity, so redundant joints do not jitter), a little towards standing
-        toward = None if cold else theta0 + _STANDING_SHARE * (chain.standing[group] - theta0)
+        neutral = (chain.standing if state.prior_to is None else state.prior_to[c])[group]
+        toward = neutral if cold else theta0 + _STANDING_SHARE * (neutral - theta0)
         options = state.options
         if guide is not None:
             theta0 = np.concatenate([guide[c][frames, g] for g in range(groups)])
@@ -368,6 +372,7 @@ def solve_in_pelvis_frame(
     frame_rate: float = 30.0,
     offsets: np.ndarray | None = None,
     backend: str = "numba",
+    prior_to: dict[str, np.ndarray] | None = None,
 ) -> PostureSolution:
     """Solve every chain over all frames, each posture warm-started from the previous one.
 
@@ -398,6 +403,10 @@ def solve_in_pelvis_frame(
         skeleton's rest offsets. The chains' kinematics and sphere radii follow them.
     backend : {"numba", "numpy"}
         The damped least squares's implementation (:func:`solve_postures`).
+    prior_to : dict of str to array of shape (n,), optional, radians
+        Per chain name, the posture the prior pulls towards instead of the standing one
+        (:func:`synthesis.ik.habitual.habitual_torso`); cold starts still begin standing
+        (starting the Bandai bows from a bent spine made their chest jerkier).
 
     Notes
     -----
@@ -427,6 +436,7 @@ def solve_in_pelvis_frame(
         options=dict(tol=tol, prior=prior, backend=backend),
         offsets=offsets,
         radius=None if offsets is None else [sphere_radii(model, chain, offsets) for chain in solvers],
+        prior_to=None if prior_to is None else [prior_postures(chain, prior_to) for chain in solvers],
     )
     starts = np.arange(0, n_frames, max(1, segment))
     for step in range(max(1, segment)):

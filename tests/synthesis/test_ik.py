@@ -242,6 +242,7 @@ def test_reconstruct_report_equals_the_reference_path_bit_for_bit(bandai_motions
             chain_map,
             model=model,
             translations=translations,
+            habitual=rotations,
         )
         np.testing.assert_array_equal(rebuilt.values, result.motion.values)
         # the report's FK of the rebuilt motion is compiled: equal to rounding

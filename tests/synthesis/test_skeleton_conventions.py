@@ -7,9 +7,8 @@ joint; the Xia files' hierarchy). The figures pinned here are those
 ``bench/bench_skeletons.py`` prints: joint position error of the IK body model against
 the capture, in percent of the body height.
 
-Tests marked ``xfail(strict=True)`` state goals of issue 11 not met yet (the Xia-style
-file's shoulder); each reason says why. Once met they
-pass, strict makes that a failure, and the marker goes.
+Every joint with children lies within 3 % of the body height of the capture (mean), all
+joints within 1.5 %, on each of these files.
 """
 
 from __future__ import annotations
@@ -235,15 +234,15 @@ def test_body_height(motions):
 # joints, and the worst per-joint mean over joints with children. Before chains.body_model
 # took the clavicle's neutral from the rig's rest pose and the lateral axis from the
 # shoulders where the clavicles coincide, CMU's shoulders sat 7.7-11.3 % away and Biovision /
-# neckless files gave NaN. The Xia-style file stays at 3.02 % (the chest's turn, which the
-# targets do not fix). The 20 Bandai files do not change (their reference is a recorded frame).
+# neckless files gave NaN. With the spine's prior towards the performer's median curve
+# (synthesis.ik.habitual) the Xia-style file went 3.02 -> 2.58 %, the CMU walk 2.78 -> 2.36 %.
 @pytest.mark.parametrize(
     ("name", "all_now", "children_now"),
     [
-        ("cmu_16_15_walk.bvh", 0.58, 2.78),
-        ("cmu_13_17_boxing.bvh", 0.72, 2.79),
-        ("xia_style_synthetic.bvh", 0.74, 3.02),
-        ("cmu_16_15_noneck.bvh", 0.43, 2.60),
+        ("cmu_16_15_walk.bvh", 0.48, 2.36),
+        ("cmu_13_17_boxing.bvh", 0.66, 2.84),
+        ("xia_style_synthetic.bvh", 0.61, 2.58),
+        ("cmu_16_15_noneck.bvh", 0.39, 2.12),
         ("biovision_louise.bvh", 0.54, 2.93),
     ],
 )
@@ -259,13 +258,10 @@ def test_joints_with_children_within_3_percent(motions, name):
     assert _figures(motions[name])["children"] <= 3.0
 
 
-# The worst joint is LeftArm (3.02 %): the recorded spine is an S-curve nearly constant over
-# the walk (LowerBack/Spine bent forward 3-5 deg, Neck -12, Neck1 +14), which the head and
-# shoulder-sphere targets do not fix; the prior spreads the bend over the joints instead,
-# Spine1 lands 1.9 % off and the clavicle's lever adds the rest. Scanning the sphere
-# targets' dead zone (2-8 % of the upper arm) and weight (0.3-0.45) gave 2.92-3.00 %: no
-# margin, and those settings were chosen for the Bandai files' chest-turn flips.
-@pytest.mark.xfail(strict=True, reason="3.02 % at LeftArm: the recorded spine's S-curve, no target fixes it")
+# The worst joint was LeftArm at 3.02 %: the recorded spine is an S-curve nearly constant
+# over the walk (LowerBack/Spine bent forward 3-5 deg), which the head and shoulder-sphere
+# targets do not fix; a prior towards a straight spine spread the bend evenly. The prior
+# now pulls towards the performer's median spine bend (synthesis.ik.habitual): 2.58 %.
 def test_xia_style_joints_with_children_within_3_percent(motions):
     assert _figures(motions["xia_style_synthetic.bvh"])["children"] <= 3.0
 
