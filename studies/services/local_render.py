@@ -40,7 +40,7 @@ class LocalRenders(NamedTuple):
 
 def local_render_workers() -> int:
     """Processes for in-process renders: ``KINOPSIS_LOCAL_RENDER_WORKERS``, else the cores (at most 4)."""
-    configured = getattr(settings, "KINOPSIS_LOCAL_RENDER_WORKERS", 0)
+    configured = settings.KINOPSIS_LOCAL_RENDER_WORKERS
     return max(1, int(configured) if configured else min(4, os.cpu_count() or 1))
 
 
