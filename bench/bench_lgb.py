@@ -24,7 +24,9 @@ Then the method the product runs (:func:`synthesis.resample.resample_trajectorie
 ``method="dynamic"``, :mod:`synthesis.lgb_dynamic`) on the same data with the pipeline's
 parameters (neighbours 5-100, 0.3 s blocks, the root's rate columns): fit + compiled
 generation of the four processes against the target, the numpy reference's generation in
-the same run, and whether the two outputs are bit-identical (``comp = numpy``).
+the same run, and whether the two outputs are bit-identical (``comp = numpy``). The
+compiled column's fit finds the global radius with :mod:`synthesis.lgb_radius`, the
+reference's with the kd-tree; ``comp = numpy`` also requires the two radii to be equal.
 
 Frames per second are CPU time of this process (pinned to one core, one BLAS thread), so
 other jobs on a shared machine inflate them less than wall time would. ``lgb_fit`` (with
@@ -207,19 +209,26 @@ def run_dynamic(data: list, n_frames: int, fps: float) -> None:
     generation = dict(fit)
     same = True
     for (frames, paths, order, observed), process in zip(data, PIPELINE, strict=True):
-        outputs = {}
+        outputs, radius = {}, {}
         for backend in ("numba", "numpy"):
             start = time.process_time()
             model = lgb_dynamic_fit(
-                frames, paths, order=order, k_min=k_min, k_max=k_max, rate_columns=process.rate_columns
+                frames,
+                paths,
+                order=order,
+                k_min=k_min,
+                k_max=k_max,
+                rate_columns=process.rate_columns,
+                backend=backend,
             )
+            radius[backend] = model.radius
             fit[backend] += time.process_time() - start
             start = time.process_time()
             outputs[backend] = lgb_dynamic_generate(
                 model, n_frames, rng=1, block=block, pull=pull, observed_columns=observed, backend=backend
             )
             generation[backend] += time.process_time() - start
-        same &= _same(outputs["numba"], outputs["numpy"])
+        same &= _same(outputs["numba"], outputs["numpy"]) and radius["numba"] == radius["numpy"]
     print(
         f"  dynamic LGB (resample's default method; blocks of {block} frames, neighbours {k_min}-{k_max}):"
         f" fit + generation: compiled {fit['numba']:.2f} + {generation['numba']:.2f}"

@@ -69,7 +69,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
-from scipy.spatial import cKDTree
 
 from synthesis.lgb import LgbResult
 from synthesis.lgb_checks import _check_fit, _check_int, _walk_arguments
@@ -157,6 +156,7 @@ def lgb_dynamic_fit(
     velocity_weight: float = 1.0,
     radius_sample: int | None = None,
     rng: np.random.Generator | int | None = 0,
+    backend: str = "numba",
 ) -> DynamicModel:
     """Collect the observed (state, successor) pairs with their velocities.
 
@@ -179,13 +179,18 @@ def lgb_dynamic_fit(
         Observed states whose ``(k_min + k_max) / 2``-th neighbour distance estimates the
         global radius ``r0`` when there are more (:mod:`synthesis.lgb_index`); default
         every state. Not sampled by default, unlike :func:`synthesis.lgb.lgb_fit`: the
-        exact radius is most of the fit at 200 fps (0.4-1.4 s per process of 8,400 states,
-        ``bench/bench_lgb.py``), but a sample of 1,500 (1-5 % smaller a radius on that
+        exact radius was most of the fit at 200 fps with the kd-tree (0.3-1.2 s per
+        process of 8,400 states, ``bench/bench_lgb.py``; 0.1 s with the compiled search of
+        :mod:`synthesis.lgb_radius`), but a sample of 1,500 (1-5 % smaller a radius on that
         data) met the dynamics targets of ``bench/bench_lgb_dynamics.py`` on 36 instead of
         42 of the demo actor's 80 emotion x process x seed cases (seeds 11-14), and one
         of 4,000 on 35.
     rng : numpy.random.Generator, int or None
         Draws that sample (a fixed seed by default: the same data give the same model).
+    backend : {"numba", "numpy"}
+        Who finds the radius's neighbour distances: the compiled search of
+        :mod:`synthesis.lgb_radius` or scipy's kd-tree (the reference); the same radius
+        to the bit.
 
     Examples
     --------
@@ -219,7 +224,10 @@ def lgb_dynamic_fit(
     n_states = len(states)
     k_min, k_max = min(k_min, n_states), min(k_max, n_states)
     sample = n_states if radius_sample is None else radius_sample  # r0 as synthesis.lgb.lgb_fit
-    radius = global_radius(cKDTree(states), states, (k_min + k_max) // 2, sample=sample, rng=rng)
+    if backend not in ("numba", "numpy"):
+        raise ValueError(f"`backend` must be 'numba' or 'numpy', got {backend!r}")
+    search = "numba" if backend == "numba" else "kdtree"
+    radius = global_radius(None, states, (k_min + k_max) // 2, sample=sample, rng=rng, backend=search)
     return DynamicModel(
         frames=frames,
         states=states,

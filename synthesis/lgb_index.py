@@ -11,7 +11,9 @@ Three steps of the fit that grew faster than the database and dominated it at th
   the distance to their ``k``-th nearest observed state, from at most ``sample`` query
   states drawn without replacement from a seeded Generator (all of them below that size,
   so small models are unchanged to the bit). The tree still holds every state, so each
-  sampled state's ``k``-th distance is exact; only the median is estimated.
+  sampled state's ``k``-th distance is exact; only the median is estimated. With
+  ``backend="numba"`` (the dynamic fit's, every state queried) the distances come from
+  :mod:`synthesis.lgb_radius` instead, the tree's to the bit, 7-10 times faster.
 * :func:`state_grid`: a uniform grid over the states' first three principal coordinates,
   with which the compiled generation (:mod:`synthesis.lgb_kernels`) finds nearest states
   without scanning all of them.
@@ -78,20 +80,21 @@ def unique_rows(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def global_radius(
-    tree: cKDTree,
+    tree: cKDTree | None,
     states: np.ndarray,
     k: int,
     *,
     sample: int = RADIUS_SAMPLE,
     rng: np.random.Generator | int | None = 0,
     workers: int = 1,
+    backend: str = "kdtree",
 ) -> float:
     """The LGB's global radius ``r0``: the median distance of a state to its ``k``-th nearest state.
 
     Parameters
     ----------
-    tree : scipy.spatial.cKDTree
-        Over ``states``.
+    tree : scipy.spatial.cKDTree or None
+        Over ``states`` (built here if None and the tree answers).
     states : float array of shape (S, m), file unit
     k : int
         The neighbour whose distance is taken (``(k_min + k_max) // 2``; the state itself
@@ -103,6 +106,12 @@ def global_radius(
         reproducible).
     workers : int
         Threads of the kd-tree's queries (-1: every core).
+    backend : {"kdtree", "numba"}
+        Who finds the ``k``-th distances: the tree's queries (the reference), or
+        :func:`synthesis.lgb_radius.kth_distances`, the same distances bit for bit and
+        7-10 times faster when the queries are every state in row order (the dynamic
+        fit); it hands over to the tree above :data:`synthesis.lgb_radius.MAX_STATES`
+        states, where its cost, quadratic in ``S``, exceeds the tree's.
 
     Returns
     -------
@@ -110,14 +119,22 @@ def global_radius(
     """
     if isinstance(sample, bool) or not isinstance(sample, int | np.integer) or sample < 1:
         raise ValueError(f"`sample` must be an integer >= 1, got {sample!r}")
+    if backend not in ("kdtree", "numba"):
+        raise ValueError(f"`backend` must be 'kdtree' or 'numba', got {backend!r}")
     n_states = len(states)
-    queries = states
+    chosen = np.arange(n_states)
     if n_states > sample:
         generator = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
         chosen = np.sort(generator.choice(n_states, size=int(sample), replace=False))
-        queries = states[chosen]
+    if backend == "numba":
+        from synthesis.lgb_radius import MAX_STATES, kth_distances  # loads numba only here
+
+        if n_states <= MAX_STATES:
+            return float(np.median(kth_distances(states, chosen, k)))
+    if tree is None:
+        tree = cKDTree(states)
     # a list k returns only the k-th column: no (S, k) arrays
-    distances, _ = tree.query(queries, k=[k], workers=workers)
+    distances, _ = tree.query(states[chosen], k=[k], workers=workers)
     return float(np.median(distances))
 
 
