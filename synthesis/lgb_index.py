@@ -13,7 +13,7 @@ Three steps of the fit that grew faster than the database and dominated it at th
   so small models are unchanged to the bit). The tree still holds every state, so each
   sampled state's ``k``-th distance is exact; only the median is estimated. With
   ``backend="numba"`` (the dynamic fit's, every state queried) the distances come from
-  :mod:`synthesis.lgb_radius` instead, the tree's to the bit, 7-10 times faster.
+  :mod:`synthesis.lgb_radius` instead, the tree's to the bit, up to 7 times faster.
 * :func:`state_grid`: a uniform grid over the states' first three principal coordinates,
   with which the compiled generation (:mod:`synthesis.lgb_kernels`) finds nearest states
   without scanning all of them.
@@ -109,9 +109,9 @@ def global_radius(
     backend : {"kdtree", "numba"}
         Who finds the ``k``-th distances: the tree's queries (the reference), or
         :func:`synthesis.lgb_radius.kth_distances`, the same distances bit for bit and
-        7-10 times faster when the queries are every state in row order (the dynamic
+        up to 7 times faster when the queries are every state in row order (the dynamic
         fit); it hands over to the tree above :data:`synthesis.lgb_radius.MAX_STATES`
-        states, where its cost, quadratic in ``S``, exceeds the tree's.
+        states, where its cost, quadratic in ``S``, reaches the tree's.
 
     Returns
     -------

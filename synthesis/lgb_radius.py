@@ -26,11 +26,14 @@ in floating point too). ``tests/synthesis/test_lgb_radius.py`` checks the result
 the tree.
 
 Cost: the leaders' rows are ``S^2 m / GROUP`` operations (35 ms for ``S = 8,400``, ``m = 16``)
-and grow as the square of the database, the tree's queries roughly as ``S log S``; the two
-cross near 10^5 states, above which :func:`synthesis.lgb_index.global_radius` keeps the tree
-(:data:`MAX_STATES`). Queries far apart (a sparse sample) get loose bounds and scan more
-candidates, correct but slower: the sampled radius of :func:`synthesis.lgb.lgb_fit` keeps
-the tree.
+and grow as the square of the database, the tree's queries more slowly. Measured (CPU
+seconds of the four processes' dynamic fits, one core, loaded machine): the synthetic
+200 fps emotion of ``bench/bench_lgb.py`` (8,400 states) 0.4 against the tree's 2.6; one
+demo actor emotion (4 clips at 200 fps, 5,800 states) 0.19-0.23 against 0.31-0.35; two
+(21,700 states) 1.7-1.9 against 1.75-1.8, even. Above :data:`MAX_STATES` states
+:func:`synthesis.lgb_index.global_radius` keeps the tree. Queries far apart (a sparse
+sample) get loose bounds and scan more candidates, correct but slower: the sampled radius
+of :func:`synthesis.lgb.lgb_fit` keeps the tree.
 """
 
 from __future__ import annotations
@@ -43,7 +46,7 @@ from numba import njit
 __all__ = ["GROUP", "MAX_STATES", "kth_distances"]
 
 GROUP = 8  # queries per leader (4-16 within 25 % of the best on bench_lgb's data)
-MAX_STATES = 100_000  # above this the leaders' rows (quadratic) cost more than the tree
+MAX_STATES = 15_000  # above this the leaders' rows (quadratic) cost about the tree's
 _MARGIN = 1e-9  # relative margin of the bounds, far above their rounding
 
 

@@ -78,6 +78,18 @@ def test_global_radius_compiled_is_the_trees(sample: int) -> None:
         global_radius(tree, states, 40, backend="brute")
 
 
+def test_global_radius_hands_large_databases_to_the_tree(monkeypatch: pytest.MonkeyPatch) -> None:
+    import synthesis.lgb_radius
+
+    states = _paths(9, seed=4)
+    reference = global_radius(cKDTree(states), states, 40, sample=len(states))
+    monkeypatch.setattr(synthesis.lgb_radius, "MAX_STATES", len(states) - 1)
+    called = []
+    monkeypatch.setattr(synthesis.lgb_radius, "kth_distances", lambda *args: called.append(args))
+    assert global_radius(None, states, 40, sample=len(states), backend="numba") == reference
+    assert not called  # the tree answered
+
+
 @pytest.mark.parametrize("order", [1, 3])
 def test_dynamic_fit_radius_is_the_same_with_either_backend(order: int) -> None:
     # closed paths, as resample builds them: the transitions revisit states (ties)
