@@ -7,10 +7,16 @@ frames at once; the only Python loops are over joints (parents precede children)
 the (at most three) rotation channels of a joint.
 
 The Euler conversions (:func:`~synthesis.rotations.euler_to_matrix`,
-:func:`~synthesis.rotations.matrix_to_euler`) are in :mod:`synthesis.rotations`.
+:func:`~synthesis.rotations.matrix_to_euler`) are in :mod:`synthesis.rotations`; with
+``backend="numba"`` (what the IK passes) :func:`local_transforms` and
+:func:`motion_from_local_rotations` run them compiled (:mod:`synthesis.euler_kernels`,
+tested against these numpy references: the same bits reading channels, rounding writing).
 """
 
 from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -34,20 +40,84 @@ def rotation_orders(skeleton: Skeleton) -> tuple[str, ...]:
     return tuple("".join(c[0] for c in chans if c in ROTATION_CHANNELS) for chans in skeleton.channels)
 
 
-def _channel_columns(skeleton: Skeleton) -> list[dict[str, int]]:
-    starts = skeleton.channel_offsets()
-    return [
-        {name: int(starts[j]) + k for k, name in enumerate(chans)}
-        for j, chans in enumerate(skeleton.channels)
-    ]
+@dataclass(frozen=True)
+class _Layout:
+    """Where a skeleton's channels sit in ``Motion.values``, as index arrays, so reading
+    and writing every channel are a few fancy-indexed copies, not a Python loop over
+    joints and channels (that loop was most of :func:`local_transforms`'s time).
+
+    ``position``: (joint, axis, column) rows of every position channel (P, 3);
+    ``rotation``: per Euler order of the rotation channels (``"ZXY"``, ``"Z"``, ...),
+    its joints (K,) and their columns (K, n), in channel order; ``still``: the joints
+    without rotation channels; ``euler``: per completed order (the order and the axes it
+    misses, e.g. ``"ZXY"`` for ``"ZX"``), its joints (K,), their columns (K, n) and n.
+    """
+
+    position: np.ndarray
+    rotation: tuple[tuple[str, np.ndarray, np.ndarray], ...]
+    still: np.ndarray
+    euler: tuple[tuple[str, np.ndarray, np.ndarray, int], ...]
 
 
-def local_transforms(motion: Motion) -> tuple[np.ndarray, np.ndarray]:
+@functools.lru_cache(maxsize=64)
+def _layout(channels: tuple[tuple[str, ...], ...]) -> _Layout:
+    """The :class:`_Layout` of a skeleton's ``channels`` (cached: every file of a set
+    shares it)."""
+    position, still = [], []
+    by_order: dict[str, tuple[list[int], list[list[int]]]] = {}
+    start = 0
+    for j, chans in enumerate(channels):
+        columns = {name: start + k for k, name in enumerate(chans)}
+        start += len(chans)
+        position += [
+            (j, axis, columns[name]) for axis, name in enumerate(POSITION_CHANNELS) if name in columns
+        ]
+        rot = [name for name in chans if name in ROTATION_CHANNELS]
+        if rot:
+            joints, cols = by_order.setdefault("".join(name[0] for name in rot), ([], []))
+            joints.append(j)
+            cols.append([columns[name] for name in rot])
+        else:
+            still.append(j)
+    rotation = tuple((order, np.array(j), np.array(c)) for order, (j, c) in by_order.items())
+    # orders completed to three axes, joints grouped by completed order (one conversion each)
+    euler: dict[str, tuple[list[np.ndarray], list[np.ndarray]]] = {}
+    for order, joints, cols in rotation:
+        full = order + "".join(a for a in AXES if a not in order)
+        euler.setdefault(full, ([], []))
+        euler[full][0].append(joints)
+        euler[full][1].append(cols)
+    return _Layout(
+        position=np.array(position, dtype=np.int64).reshape(-1, 3),
+        rotation=rotation,
+        still=np.array(still, dtype=np.int64),
+        euler=tuple(_euler_group(full, j, c) for full, (j, c) in euler.items()),
+    )
+
+
+def _euler_group(full: str, joints: list[np.ndarray], cols: list[np.ndarray]) -> tuple:
+    """Joints (K,) of one completed order, their columns (K, n) padded with -1 where a
+    joint has fewer rotation channels, and n the most channels."""
+    n = max(c.shape[1] for c in cols)
+    padded = [np.pad(c, ((0, 0), (0, n - c.shape[1])), constant_values=-1) for c in cols]
+    return full, np.concatenate(joints), np.concatenate(padded), n
+
+
+def _check_backend(backend: str) -> None:
+    if backend not in ("numpy", "numba"):
+        raise ValueError(f"`backend` must be 'numpy' or 'numba', got {backend!r}")
+
+
+def local_transforms(motion: Motion, *, backend: str = "numpy") -> tuple[np.ndarray, np.ndarray]:
     """Local rotation and translation of every joint in every frame.
 
     Parameters
     ----------
     motion : Motion
+    backend : {"numpy", "numba"}
+        ``"numba"`` composes the rotation channels compiled
+        (:func:`synthesis.euler_kernels.compose_columns_compiled`, the same bits as the
+        numpy :func:`_compose_columns`, at a fifth of its time; loads numba).
 
     Returns
     -------
@@ -57,27 +127,26 @@ def local_transforms(motion: Motion) -> tuple[np.ndarray, np.ndarray]:
         The joint's position channels where it has them, its rest offset otherwise
         (per axis: a joint with only ``Yposition`` keeps its X and Z offsets).
     """
+    _check_backend(backend)
     skeleton = motion.skeleton
     n_frames, n_joints = motion.n_frames, skeleton.n_joints
     rotations = np.empty((n_frames, n_joints, 3, 3))
     translations = np.broadcast_to(skeleton.offsets, (n_frames, n_joints, 3)).copy()
     values = motion.values
+    layout = _layout(skeleton.channels)
+    position = layout.position
+    translations[:, position[:, 0], position[:, 1]] = values[:, position[:, 2]]
+    rotations[:, layout.still] = np.eye(3)
     # joints grouped by Euler order: one batched composition per order, not one per joint
     # (the per-joint numpy calls were most of the time of a whole IK reconstruction)
-    by_order: dict[str, tuple[list[int], list[list[int]]]] = {}
-    for j, columns in enumerate(_channel_columns(skeleton)):
-        for axis, name in enumerate(POSITION_CHANNELS):
-            if name in columns:
-                translations[:, j, axis] = values[:, columns[name]]
-        rot = [(name[0], columns[name]) for name in skeleton.channels[j] if name in ROTATION_CHANNELS]
-        if rot:
-            joints, cols = by_order.setdefault("".join(axis for axis, _ in rot), ([], []))
-            joints.append(j)
-            cols.append([col for _, col in rot])
+    for order, joints, cols in layout.rotation:
+        angles = np.deg2rad(values[:, cols])
+        if backend == "numba":
+            from synthesis.euler_kernels import compose_columns_compiled  # heavy: loads numba
+
+            rotations[:, joints] = compose_columns_compiled(angles, np.array([AXES.index(a) for a in order]))
         else:
-            rotations[:, j] = np.eye(3)
-    for order, (joints, cols) in by_order.items():
-        rotations[:, joints] = _compose_columns(np.deg2rad(values[:, cols]), order)
+            rotations[:, joints] = _compose_columns(angles, order)
     return rotations, translations
 
 
@@ -229,6 +298,7 @@ def motion_from_local_rotations(
     frame_time: float,
     *,
     translations: np.ndarray | None = None,
+    backend: str = "numpy",
 ) -> Motion:
     """Build a Motion (raw BVH channels) from local rotations and the root position.
 
@@ -243,6 +313,11 @@ def motion_from_local_rotations(
     frame_time : float, seconds
     translations : array of shape (F, J, 3) or None, file unit
         Values for the position channels of the other joints; their rest offsets if None.
+    backend : {"numpy", "numba"}
+        ``"numba"`` converts the rotations to Euler angles compiled
+        (:func:`synthesis.euler_kernels.tait_bryan_compiled`: equal to scipy's
+        :func:`~synthesis.rotations.matrix_to_euler` to rounding on rotation matrices, at
+        a tenth of its time; loads numba); ``"numpy"`` through scipy.
 
     Returns
     -------
@@ -255,36 +330,31 @@ def motion_from_local_rotations(
     keeps the first angles of the decomposition in its axes completed to three (exact
     only for rotations that joint can express); one with none ignores its rotation.
     """
+    _check_backend(backend)
     rotations = np.asarray(rotations, dtype=np.float64)
     root_positions = np.asarray(root_positions, dtype=np.float64)
     if translations is not None:
         translations = np.asarray(translations, dtype=np.float64)
     n_frames = _check_pose_arrays(skeleton, rotations, root_positions, translations)
     values = np.zeros((n_frames, skeleton.n_channels))
-    # joints grouped by Euler order: one scipy conversion per order, not one per joint
-    by_order: dict[str, list[int]] = {}
-    for j in range(skeleton.n_joints):
-        order = "".join(name[0] for name in skeleton.channels[j] if name in ROTATION_CHANNELS)
-        if order:
-            by_order.setdefault(order + "".join(a for a in AXES if a not in order), []).append(j)
-    euler = {}
-    for full, joints in by_order.items():
-        angles = np.rad2deg(matrix_to_euler(rotations[:, joints], full))
-        euler.update({j: angles[:, k] for k, j in enumerate(joints)})
-    for j, columns in enumerate(_channel_columns(skeleton)):
-        if j == 0:
-            position = root_positions
-        elif translations is not None:
-            position = translations[:, j]
+    layout = _layout(skeleton.channels)
+    # joints grouped by completed Euler order: one conversion per order, not one per joint
+    for full, joints, cols, n in layout.euler:
+        if backend == "numba":
+            from synthesis.euler_kernels import tait_bryan_compiled  # heavy: loads numba
+
+            angles = np.rad2deg(tait_bryan_compiled(rotations[:, joints], full))
         else:
-            position = np.broadcast_to(skeleton.offsets[j], (n_frames, 3))
-        for axis, name in enumerate(POSITION_CHANNELS):
-            if name in columns:
-                values[:, columns[name]] = position[:, axis]
-        rot_names = [name for name in skeleton.channels[j] if name in ROTATION_CHANNELS]
-        if not rot_names:
-            continue
-        angles = euler[j]
-        for k, name in enumerate(rot_names):
-            values[:, columns[name]] = angles[:, k]
+            angles = np.rad2deg(matrix_to_euler(rotations[:, joints], full))
+        for k in range(n):  # a joint with fewer channels keeps the first angles
+            has = cols[:, k] >= 0
+            values[:, cols[has, k]] = angles[:, has, k]
+    position = layout.position
+    root = position[:, 0] == 0
+    values[:, position[root, 2]] = root_positions[:, position[root, 1]]
+    joints, axes, cols = position[~root].T
+    if translations is not None:
+        values[:, cols] = translations[:, joints, axes]
+    else:
+        values[:, cols] = skeleton.offsets[joints, axes]
     return Motion(skeleton=skeleton, frame_time=frame_time, values=values)

@@ -297,7 +297,7 @@ def solve_ik(
     local = solution.local
     root, translations = _place_pelvis(model, local, trajectories.root_positions, root_r, translations)
     motion = motion_from_local_rotations(
-        skeleton, local, root, trajectories.frame_time, translations=translations
+        skeleton, local, root, trajectories.frame_time, translations=translations, backend=backend
     )
     seconds = time.perf_counter() - start
     return IKResult(
@@ -357,15 +357,25 @@ def _report(a: np.ndarray, b: np.ndarray, original: Motion, chain_map: ChainMap)
     return {"targets": targets, "joints": joints}
 
 
-def _joint_positions(motion: Motion) -> np.ndarray:
-    """World joint positions (F, J, 3) of ``motion``: :func:`forward_kinematics` with the
-    products down the skeleton compiled (:func:`synthesis.ik.fk_kernels.world_transforms`,
-    equal to rounding; numpy's per-joint stacked products cost a reconstruction 5 %)."""
+def _world(
+    skeleton: Skeleton, rotations: np.ndarray, translations: np.ndarray, backend: str
+) -> tuple[np.ndarray, np.ndarray]:
+    """World rotations (F, J, 3, 3) and positions (F, J, 3) from local transforms:
+    :func:`global_from_local`, compiled with the numba backend
+    (:func:`synthesis.ik.fk_kernels.world_transforms`, equal to rounding; numpy's
+    per-joint stacked products cost a reconstruction 5 %)."""
+    if backend == "numpy":
+        return global_from_local(skeleton, rotations, translations)
     from synthesis.ik.fk_kernels import world_transforms  # heavy: loads numba
 
-    rotations, translations = local_transforms(motion)
-    parents = np.asarray(motion.skeleton.parents, dtype=np.int64)
-    return world_transforms(parents, rotations, translations)[1]
+    return world_transforms(np.asarray(skeleton.parents, dtype=np.int64), rotations, translations)
+
+
+def _joint_positions(motion: Motion, backend: str = "numba") -> np.ndarray:
+    """World joint positions (F, J, 3) of ``motion``: :func:`forward_kinematics`, its
+    channels read and its products down the skeleton compiled with the numba backend."""
+    rotations, translations = local_transforms(motion, backend=backend)
+    return _world(motion.skeleton, rotations, translations, backend)[1]
 
 
 def reconstruct(
@@ -396,9 +406,12 @@ def reconstruct(
         raise TypeError(f"`motion` must be a Motion, got {type(motion).__name__}")
     skeleton = motion.skeleton
     chain_map = detect_chain_map(skeleton) if chain_map is None else chain_map
-    rotations, translations = local_transforms(motion)
+    backend = options.get("backend", "numba")
+    _check_backend(backend)
+    rotations, translations = local_transforms(motion, backend=backend)
     # the capture's world transforms, computed once: the trajectories and the report's
-    # joint positions both come from them
+    # joint positions both come from them (numpy's: the trajectories are then those of
+    # extract_trajectories(motion) to the bit, and so is the solve)
     world = global_from_local(skeleton, rotations, translations)
     trajectories = extract_trajectories(motion, chain_map, transforms=world)
     try:
@@ -416,7 +429,7 @@ def reconstruct(
         translations=translations if moving else None,
         **options,
     )
-    report = _report(world[1], _joint_positions(result.motion), motion, chain_map)
+    report = _report(world[1], _joint_positions(result.motion, backend), motion, chain_map)
     report.update(
         n_frames=motion.n_frames,
         frames_per_second=result.frames_per_second,
