@@ -65,6 +65,7 @@ __all__ = [
     "body_model",
     "deviations_from_local",
     "local_from_deviations",
+    "rest_pose_is_standing",
     "standing_frame",
 ]
 
@@ -308,32 +309,11 @@ def body_model(
         raise ValueError("`chain_map` was made for another skeleton")
     roles, chains = chain_roles(chain_map)
     n = skeleton.n_joints
-    rest = _rest_positions(skeleton)
+    rest, body, tips, role_of, scale, lateral_children = _rest_setup(skeleton, roles, chains)
     pelvis = roles["pelvis"]
-    leg_l, leg_r = chains["leg_l"], chains["leg_r"]
-    up = _unit(rest[roles["neck"]] - rest[pelvis])  # the whole trunk, not a tilted first bone
-    body = _lateral_frame(rest[leg_l[0]] - rest[leg_r[0]], up)
     ref = _check_reference(reference, n)
     ref_global = _global_rotations(skeleton, ref)
     ref_body = ref_global[pelvis] @ body  # the body frame in the world of the reference
-
-    # the chain child of each chain joint fixes its bone; other roles use their own child
-    tips: dict[int, int] = {}
-    for joints in chains.values():
-        for a, b in zip(joints[:-1], joints[1:], strict=True):
-            tips.setdefault(a, b)
-    for s in "lr":
-        if f"ankle_{s}" in roles and f"toe_{s}" in roles:
-            tips.setdefault(roles[f"ankle_{s}"], roles[f"toe_{s}"])
-    role_of = {j: role for role, j in roles.items()}
-    scale = max(1.0, float(np.abs(rest).max()))
-    # the joint carrying the clavicles takes its lateral axis from them, or from the
-    # shoulders where the two clavicle joints are at one point (Biovision's collars in
-    # some exports, CMU's LeftShoulder / RightShoulder)
-    lateral = rest[chains["arm_l"][0]] - rest[chains["arm_r"][0]]
-    if np.linalg.norm(lateral) < 1e-6 * scale:
-        lateral = rest[chains["arm_l"][1]] - rest[chains["arm_r"][1]]
-    lateral_children = {int(skeleton.parents[chains["arm_l"][0]]): lateral}
     axes = np.tile(np.eye(3), (n, 1, 1))
     frames = np.tile(np.eye(3), (n, 1, 1))  # neutral anatomical frame, body coordinates
     axes[pelvis] = body
@@ -384,6 +364,68 @@ def body_model(
     return BodyModel(
         skeleton=skeleton, roles=dict(roles), axes=axes, neutral=neutral, body_frame=body, chains=specs
     )
+
+
+def _rest_setup(
+    skeleton: Skeleton, roles: dict[str, int], chains: dict[str, tuple[int, ...]]
+) -> tuple[np.ndarray, np.ndarray, dict[int, int], dict[int, str], float, dict[int, np.ndarray]]:
+    """What :func:`body_model` and :func:`rest_pose_is_standing` read from the rest pose:
+    the rest positions (J, 3), the body frame (3, 3), the tip of each chain joint, the
+    role of each mapped joint, the skeleton's scale and the lateral axis of the joint
+    carrying the clavicles."""
+    rest = _rest_positions(skeleton)
+    pelvis = roles["pelvis"]
+    leg_l, leg_r = chains["leg_l"], chains["leg_r"]
+    up = _unit(rest[roles["neck"]] - rest[pelvis])  # the whole trunk, not a tilted first bone
+    body = _lateral_frame(rest[leg_l[0]] - rest[leg_r[0]], up)
+    # the chain child of each chain joint fixes its bone; other roles use their own child
+    tips: dict[int, int] = {}
+    for joints in chains.values():
+        for a, b in zip(joints[:-1], joints[1:], strict=True):
+            tips.setdefault(a, b)
+    for s in "lr":
+        if f"ankle_{s}" in roles and f"toe_{s}" in roles:
+            tips.setdefault(roles[f"ankle_{s}"], roles[f"toe_{s}"])
+    role_of = {j: role for role, j in roles.items()}
+    scale = max(1.0, float(np.abs(rest).max()))
+    # the joint carrying the clavicles takes its lateral axis from them, or from the
+    # shoulders where the two clavicle joints are at one point (Biovision's collars in
+    # some exports, CMU's LeftShoulder / RightShoulder)
+    lateral = rest[chains["arm_l"][0]] - rest[chains["arm_r"][0]]
+    if np.linalg.norm(lateral) < 1e-6 * scale:
+        lateral = rest[chains["arm_l"][1]] - rest[chains["arm_r"][1]]
+    lateral_children = {int(skeleton.parents[chains["arm_l"][0]]): lateral}
+    return rest, body, tips, role_of, scale, lateral_children
+
+
+def rest_pose_is_standing(
+    skeleton: Skeleton, chain_map: ChainMap, *, limits: dict | str | Path | None = None
+) -> bool:
+    """Whether :func:`body_model` takes the rest pose as its standing reference (no
+    ``reference=`` needed): the legs and trunk within 60 degrees of straight.
+
+    The same test on the same bones as the build, without the build: a caller that
+    would otherwise build a model only to catch its ``ValueError`` (a rig like Bandai's)
+    knows beforehand to pass a frame of the recording (:func:`standing_frame`).
+    """
+    data = load_joint_limits(limits) if not isinstance(limits, dict) else limits
+    if tuple(chain_map.names) != tuple(skeleton.names):
+        raise ValueError("`chain_map` was made for another skeleton")
+    roles, chains = chain_roles(chain_map)
+    rest, body, tips, role_of, scale, lateral_children = _rest_setup(skeleton, roles, chains)
+    pelvis = roles["pelvis"]
+    for j, role in role_of.items():  # the joints body_model's loop checks, as it does
+        if j == pelvis or skeleton.parents[j] < 0 or j in lateral_children:
+            continue
+        bone = _bone_vector(skeleton, rest, j, tips.get(j))
+        spec = _kind_spec(data, _split_role(role)[0], role)
+        if spec is None or spec["bone"] == "parent" or np.linalg.norm(bone) < 1e-6 * scale:
+            continue
+        try:
+            _check_standing(role, spec["bone"], body.T @ bone, True)
+        except ValueError:
+            return False
+    return True
 
 
 def _lateral_frame(lateral: np.ndarray, bone: np.ndarray) -> np.ndarray:

@@ -50,7 +50,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from synthesis.chains import BodyModel, body_model, standing_frame
+from synthesis.chains import (
+    BodyModel,
+    body_model,
+    load_joint_limits,
+    rest_pose_is_standing,
+    standing_frame,
+)
 from synthesis.ik.batch import reconstruct_many
 from synthesis.ik.solver import (
     BACKENDS,
@@ -414,11 +420,13 @@ def reconstruct(
     # extract_trajectories(motion) to the bit, and so is the solve)
     world = global_from_local(skeleton, rotations, translations)
     trajectories = extract_trajectories(motion, chain_map, transforms=world)
-    try:
-        model = body_model(skeleton, chain_map, limits=limits)
-    except ValueError:  # a rest pose that is not standing: use the recording's own
+    limits = load_joint_limits(limits) if not isinstance(limits, dict) else limits
+    reference = None
+    # a rest pose that is not standing: use the recording's own (asked before the build:
+    # a build that fails on the rest pose cost a Bandai reconstruction 3 %)
+    if not rest_pose_is_standing(skeleton, chain_map, limits=limits):
         reference = rotations[standing_frame(skeleton, chain_map, rotations)]
-        model = body_model(skeleton, chain_map, limits=limits, reference=reference)
+    model = body_model(skeleton, chain_map, limits=limits, reference=reference)
     # the file's own bones: per-frame position channels of joints below the root
     moving = any(c in POSITION_CHANNELS for channels in skeleton.channels[1:] for c in channels)
     result = solve_ik(

@@ -2,24 +2,31 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from synthesis.bvh import read_bvh
 from synthesis.chains import (
     CHAINS,
     body_model,
     deviations_from_local,
     load_joint_limits,
     local_from_deviations,
+    rest_pose_is_standing,
     standing_frame,
 )
 from synthesis.demo.skeleton import demo_skeleton
 from synthesis.kinematics import local_transforms
 from synthesis.mapping import detect_chain_map
 from synthesis.postures import limit_report
+from synthesis.skeleton import Skeleton
+
+BVH_DATA = Path(__file__).resolve().parents[1] / "data" / "bvh"
 
 
 def test_limits_file_is_valid_and_mirrored_for_the_right_side():
@@ -87,6 +94,47 @@ def test_bandai_rest_pose_needs_a_reference_and_the_error_says_so(bandai_motion)
     np.testing.assert_allclose(
         local_from_deviations(model, deviations_from_local(model, rotations)), rotations, atol=1e-12
     )
+
+
+def _builds(skeleton: Skeleton) -> bool:
+    try:
+        body_model(skeleton, detect_chain_map(skeleton))
+    except ValueError as error:
+        assert "not a standing posture" in str(error)
+        return False
+    return True
+
+
+def _bent(skeleton: Skeleton, role: str, offset: tuple[float, float, float]) -> Skeleton:
+    """``skeleton`` with the rest offset of ``role``'s joint replaced (a bent rest pose)."""
+    offsets = skeleton.offsets.copy()
+    offsets[detect_chain_map(skeleton)[role]] = offset
+    return dataclasses.replace(skeleton, offsets=offsets)
+
+
+def test_rest_pose_check_says_whether_the_build_takes_the_rest_pose(bandai_motion):
+    """The check runs the build's standing test alone: the same answer on every rig we
+    have (T-poses, Bandai's bones along X) and on rest poses bent at a knee or the neck
+    (standing or not by the test's 60 degrees)."""
+    skeletons = {"bandai": bandai_motion.skeleton, "demo": demo_skeleton()}
+    skeletons.update({p.name: read_bvh(p).skeleton for p in sorted(BVH_DATA.glob("*.bvh"))})
+    demo = demo_skeleton()
+    demo_map = detect_chain_map(demo)
+    shin = float(np.linalg.norm(demo.offsets[demo_map["ankle_l"]]))
+    neck = float(np.linalg.norm(demo.offsets[demo_map["head"]]))
+    # the shin forward by 80 deg (not standing), by 30 deg (standing), the head 70 deg back
+    for label, role, vector in (
+        ("knee 80", "ankle_l", (0.0, -shin * np.cos(np.radians(80)), shin * np.sin(np.radians(80)))),
+        ("knee 30", "ankle_l", (0.0, -shin * np.cos(np.radians(30)), shin * np.sin(np.radians(30)))),
+        ("neck 70", "head", (0.0, neck * np.cos(np.radians(70)), -neck * np.sin(np.radians(70)))),
+    ):
+        skeletons[label] = _bent(demo, role, vector)
+    answers = {}
+    for name, skeleton in skeletons.items():
+        answers[name] = rest_pose_is_standing(skeleton, detect_chain_map(skeleton))
+        assert answers[name] == _builds(skeleton), name
+    assert not answers["bandai"] and not answers["knee 80"] and not answers["neck 70"]
+    assert answers["demo"] and answers["knee 30"] and answers["cmu_16_15_walk.bvh"]
 
 
 def test_every_bandai_recording_stays_inside_the_joint_limits(bandai_motions):
