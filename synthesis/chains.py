@@ -503,7 +503,13 @@ def local_from_deviations(model: BodyModel, deviations: np.ndarray) -> np.ndarra
     return model.neutral @ a @ np.asarray(deviations) @ np.swapaxes(a, -1, -2)
 
 
-def standing_frame(skeleton: Skeleton, chain_map: ChainMap, rotations: np.ndarray) -> int:
+def standing_frame(
+    skeleton: Skeleton,
+    chain_map: ChainMap,
+    rotations: np.ndarray,
+    *,
+    global_rotations: np.ndarray | None = None,
+) -> int:
     """The frame of a recording closest to standing upright with the arms hanging.
 
     Parameters
@@ -512,6 +518,10 @@ def standing_frame(skeleton: Skeleton, chain_map: ChainMap, rotations: np.ndarra
     chain_map : ChainMap
     rotations : array of shape (F, J, 3, 3)
         BVH local rotations of the recording.
+    global_rotations : array of shape (F, J, 3, 3), optional
+        Their products down the hierarchy, if the caller has them
+        (:func:`synthesis.kinematics.global_from_local`'s, the same bits as the ones
+        computed here otherwise; :func:`synthesis.ik.reconstruct` passes them).
 
     Returns
     -------
@@ -527,7 +537,12 @@ def standing_frame(skeleton: Skeleton, chain_map: ChainMap, rotations: np.ndarra
     rest = _rest_positions(skeleton)
     pelvis = roles["pelvis"]
     up_local = _unit(rest[roles["neck"]] - rest[pelvis])
-    glob = _global_rotations(skeleton, rotations)
+    if global_rotations is None:
+        glob = _global_rotations(skeleton, rotations)
+    else:
+        glob = np.asarray(global_rotations, dtype=np.float64)
+        if glob.shape != rotations.shape:
+            raise ValueError(f"`global_rotations` must have the shape of `rotations`, {rotations.shape}")
     up = glob[:, pelvis] @ up_local
     cost = np.zeros(len(rotations))
     for name, sign in (("torso", 1.0), ("leg_l", -1.0), ("leg_r", -1.0), ("arm_l", -1.0), ("arm_r", -1.0)):

@@ -425,7 +425,7 @@ def reconstruct(
     # a rest pose that is not standing: use the recording's own (asked before the build:
     # a build that fails on the rest pose cost a Bandai reconstruction 3 %)
     if not rest_pose_is_standing(skeleton, chain_map, limits=limits):
-        reference = rotations[standing_frame(skeleton, chain_map, rotations)]
+        reference = rotations[standing_frame(skeleton, chain_map, rotations, global_rotations=world[0])]
     model = body_model(skeleton, chain_map, limits=limits, reference=reference)
     # the file's own bones: per-frame position channels of joints below the root
     moving = any(c in POSITION_CHANNELS for channels in skeleton.channels[1:] for c in channels)

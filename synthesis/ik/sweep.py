@@ -5,7 +5,7 @@ warm-started from the frame before, and a repair pass for missed frames.
 from __future__ import annotations
 
 import functools
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.ndimage import gaussian_filter1d, median_filter
@@ -103,6 +103,8 @@ class _State:
     # per-frame bone offsets (F, J, 3) and per chain sphere radii (F, G, T), None: at rest
     offsets: np.ndarray | None = None
     radius: list[np.ndarray] | None = None
+    # per chain, every frame's goals (F, G, T, 3), filled by _goals
+    goals: dict[int, np.ndarray] = field(default_factory=dict)
 
 
 def _solve_frames(
@@ -131,19 +133,17 @@ def _solve_frames(
         glob_r, glob_p = _frame_fk(state, block, frames, _base_ancestry(state.model, state.below, chain))
         groups = len(chain.names)
         group = np.repeat(np.arange(groups), size)
+        # the batch is group-major (every frame of the first side, then the second): each
+        # array gathered in one fancy index (size, G, ...) and reordered, the same values
+        # as one gather per group and a concatenation, at a fraction of the calls
         offsets = radius = None
         if state.offsets is not None:
-            offsets = np.concatenate([state.offsets[frames][:, chain.paths[g]] for g in range(groups)])
-            radius = np.concatenate([state.radius[c][frames, g] for g in range(groups)])
-        base_r = np.concatenate([glob_r[:, chain.bases[g]] for g in range(groups)])
-        base_p = np.concatenate([glob_p[:, chain.bases[g]] for g in range(groups)])
-        goal = np.concatenate(
-            [
-                np.stack([state.targets[_SPHERES.get(t, t)][frames] for t in chain.targets[g]], 1)
-                for g in range(groups)
-            ]
-        )
-        path_fixed = np.concatenate([block[:, chain.paths[g]] for g in range(groups)])
+            offsets = _group_major(state.offsets[frames[:, None, None], chain.paths[None]])
+            radius = _group_major(state.radius[c][frames])
+        base_r = _group_major(glob_r[:, chain.bases])
+        base_p = _group_major(glob_p[:, chain.bases])
+        goal = _group_major(_goals(state, c)[frames])
+        path_fixed = _group_major(block[:, chain.paths])
         if cold and state.initial is not None:
             theta0 = np.concatenate(
                 [np.repeat(state.initial[name][None], size, axis=0) for name in chain.names]
@@ -153,13 +153,13 @@ def _solve_frames(
         if cold:
             theta0 = limb_guess(chain, group, base_r, base_p, goal, theta0, offsets=offsets)
         else:
-            theta0 = np.concatenate([state.theta[c][frames - 1, g] for g in range(groups)])
+            theta0 = _group_major(state.theta[c][frames - 1])
         # the prior pulls a warm-started posture mostly towards its predecessor (least
         # joint velocity, so redundant joints do not jitter), a little towards standing
         toward = None if cold else theta0 + _STANDING_SHARE * (chain.standing[group] - theta0)
         options = state.options
         if guide is not None:
-            theta0 = np.concatenate([guide[c][frames, g] for g in range(groups)])
+            theta0 = _group_major(guide[c][frames])
             toward, options = theta0, {**options, "prior": _SMOOTH_PRIOR}
         th, err, its = solve_postures(
             chain,
@@ -185,6 +185,23 @@ def _solve_frames(
             state.iterations[frames] += its[rows]
             block[:, chain.paths[g, _spec_paths(chain)]] = rotations[rows]
     state.local[frames] = block
+
+
+def _group_major(a: np.ndarray) -> np.ndarray:
+    """(size, G, ...) -> (G * size, ...): the groups' rows one after the other."""
+    return np.swapaxes(a, 0, 1).reshape((-1,) + a.shape[2:])
+
+
+def _goals(state: _State, c: int) -> np.ndarray:
+    """Every frame's goals (F, G, T, 3) of chain ``c``, in the order of its targets (the
+    shoulders' sphere targets centred on the elbows): stacked once per solve, not once
+    per batch (cached in ``state.goals``)."""
+    if c not in state.goals:
+        chain = state.solvers[c]
+        state.goals[c] = np.stack(
+            [np.stack([state.targets[_SPHERES.get(t, t)] for t in names], 1) for names in chain.targets], 1
+        )
+    return state.goals[c]
 
 
 def _base_ancestry(model: BodyModel, below: tuple[int, ...], chain: ChainSolver) -> tuple[int, ...]:

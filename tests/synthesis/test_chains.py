@@ -169,3 +169,23 @@ def test_demo_actor_recordings_stay_inside_the_joint_limits():
             for row in limit_report(model, local_transforms(motion)[0]):
                 if row["dof"] != "off_plane":
                     assert row["outside"] == 0.0, (action, emotion, row)
+
+
+def test_standing_frame_from_the_callers_global_rotations_is_the_same_frame(bandai_motions):
+    """reconstruct passes the capture's world rotations it already has: the products are
+    the same to the bit, so the frame is too; a wrong array is refused or changes it."""
+    from synthesis.chains import _global_rotations
+    from synthesis.kinematics import global_from_local
+
+    for motion in list(bandai_motions.values())[:6]:
+        skeleton, chain_map = motion.skeleton, detect_chain_map(motion.skeleton)
+        rotations, translations = local_transforms(motion)
+        world = global_from_local(skeleton, rotations, translations)[0]
+        assert np.array_equal(world, _global_rotations(skeleton, rotations))
+        frame = standing_frame(skeleton, chain_map, rotations)
+        assert standing_frame(skeleton, chain_map, rotations, global_rotations=world) == frame
+        # the frame is read from the given products: the recording reversed moves it
+        reversed_frame = standing_frame(skeleton, chain_map, rotations, global_rotations=world[::-1])
+        assert reversed_frame == len(rotations) - 1 - frame
+    with pytest.raises(ValueError, match="global_rotations"):
+        standing_frame(skeleton, chain_map, rotations, global_rotations=world[:-1])
