@@ -334,9 +334,10 @@ def _smooth(state: _State, *, max_iter: int, frame_rate: float) -> None:
     n_frames = len(state.local)
     size = min(_median_size(frame_rate), n_frames - 1 + n_frames % 2)  # odd, <= F
     sigma = _SMOOTH_SIGMA * frame_rate
-    guide = [
-        gaussian_filter1d(_median_in_time(th, size), sigma, axis=0, mode="nearest") for th in state.theta
-    ]
+    median = _median_in_time
+    if state.options["backend"] == "numba":  # the same values, compiled
+        from synthesis.ik.median_kernel import median_in_time_compiled as median  # heavy: loads numba
+    guide = [gaussian_filter1d(median(th, size), sigma, axis=0, mode="nearest") for th in state.theta]
     _solve_frames(state, np.arange(len(state.local)), cold=False, max_iter=max_iter, guide=guide)
 
 

@@ -54,3 +54,22 @@ def test_median_in_time_is_scipys_median_filter_bit_for_bit(size, extra):
     fast = sweep._median_in_time(theta, size)
     np.testing.assert_array_equal(fast, sweep._median_in_time_reference(theta, size))
     np.testing.assert_array_equal(fast, median_filter(theta, size=(size, 1, 1), mode="nearest"))
+
+
+@pytest.mark.parametrize(
+    ("size", "extra"), [(1, 40), (3, 40), (5, 40), (35, 40), (5, 0), (35, 1), (35, 1200)]
+)
+def test_compiled_running_median_is_the_numpy_one(size, extra):
+    """The sliding sorted window returns the numpy partition's values, ties, a column
+    constant over the window and a monotonic one included."""
+    from synthesis.ik.median_kernel import median_in_time_compiled
+
+    rng = np.random.default_rng(4)
+    theta = rng.normal(size=(size + extra, 3, 5))
+    theta[1:4] = theta[1]  # ties
+    theta[:, 0, 0] = 0.25  # constant
+    theta[:, 1, 1] = np.arange(len(theta))  # monotonic: every new value enters at an end
+    theta[:, 2, 2] = np.round(theta[:, 2, 2])  # few distinct values
+    np.testing.assert_array_equal(median_in_time_compiled(theta, size), sweep._median_in_time(theta, size))
+    with pytest.raises(ValueError, match="odd"):
+        median_in_time_compiled(theta, 4)
