@@ -33,7 +33,10 @@ GIMBAL_EPS = 1e-7
 def _compose(cos, sin, axes, out):  # pragma: no cover - compiled
     n, k_axes = cos.shape
     for r in range(n):
-        m = np.eye(3)
+        m = out[r]  # a view: the product is built in place (no allocation per rotation)
+        for i in range(3):
+            for j in range(3):
+                m[i, j] = 1.0 if i == j else 0.0
         for k in range(k_axes):
             i = axes[k]
             j, q = (i + 1) % 3, (i + 2) % 3
@@ -43,7 +46,6 @@ def _compose(cos, sin, axes, out):  # pragma: no cover - compiled
                 # R @ rot_axis: column j <- c col_j + s col_q, column q <- -s col_j + c col_q
                 m[row, j] = col_j * c + col_q * s
                 m[row, q] = col_j * -s + col_q * c
-        out[r] = m
 
 
 def compose_columns_compiled(angles: np.ndarray, axes: np.ndarray) -> np.ndarray:
