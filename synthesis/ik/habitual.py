@@ -23,13 +23,13 @@ import numpy as np
 from synthesis.chains import BodyModel
 from synthesis.ik.chain_solver import ChainSolver
 from synthesis.postures import joint_angles
-from synthesis.rotations import DOF_NAMES
+from synthesis.rotations import DOF_NAMES, angles_from_deviation
 
 __all__ = ["habitual_torso", "prior_postures"]
 
 # frames of the recordings the median is taken over, at most (evenly spaced): the
-# median of a few thousand postures is as good as of all, and joint_angles costs per frame
-_MAX_FRAMES = 2_000
+# median of a thousand postures is as good as of all, and each costs its angles
+_MAX_FRAMES = 1_000
 
 
 def _torso_angles(model: BodyModel, rotations: np.ndarray) -> np.ndarray:
@@ -40,9 +40,19 @@ def _torso_angles(model: BodyModel, rotations: np.ndarray) -> np.ndarray:
             f"`rotations` must have shape (F >= 1, {model.skeleton.n_joints}, 3, 3), got {rotations.shape}"
         )
     step = max(1, len(rotations) // _MAX_FRAMES)
-    angles = joint_angles(model, rotations[::step])
     specs = model.chains["torso"]
-    return np.concatenate([angles[s.role][:, [DOF_NAMES.index(d) for d in s.dofs]] for s in specs], axis=1)
+    if all("twist" in s.dofs for s in specs):
+        # no twist handed down the chain: each joint's angles are its own deviation's
+        # (what joint_angles gives, for the torso alone: it was 8 % of a reconstruction)
+        joints = [s.joint for s in specs]
+        axes, neutral_t = model.axes[joints], np.swapaxes(model.neutral[joints], -1, -2)
+        deviation = np.swapaxes(axes, -1, -2) @ neutral_t @ rotations[::step, joints] @ axes
+        angles = angles_from_deviation(deviation)
+        return np.concatenate(
+            [angles[:, i, [DOF_NAMES.index(d) for d in s.dofs]] for i, s in enumerate(specs)], axis=1
+        )
+    by_role = joint_angles(model, rotations[::step])
+    return np.concatenate([by_role[s.role][:, [DOF_NAMES.index(d) for d in s.dofs]] for s in specs], axis=1)
 
 
 def habitual_torso(model: BodyModel, rotations: np.ndarray) -> np.ndarray:
