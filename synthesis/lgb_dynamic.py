@@ -34,6 +34,33 @@ demo actor's chain back to its first clip); and the neighbourhood floor ``k_min 
 reaches out of sparse (fast) regions into dense (slow) ones but not back, so the chain
 dwelt on slow motion (:data:`synthesis.resample.DYNAMIC_NEIGHBOURS` uses 5).
 
+What still misses (second pass on issue 11; ``bench/bench_lgb_dynamics.py``, 30,000 frames,
+seed 11: 18 of 40 process x input pairs meet every target, the speed 29, the acceleration
+31, the still share 28, the reversals, KS and novelty all 40) is *where* the chain dwells,
+not how it emits: the output's median speed is that of the observations it draws (the
+lead's recorded step) within 13 % on every Bandai process, and seeds 11-16 give the same
+ratios to 0.1 (e.g. ``normal`` left hand 0.23-0.31x, still 0.37-0.44 against 0.20), so it
+is a bias, not noise. Two sources, measured by walking the recorded paths alone
+(neighbourhoods of 1, branches drawn; the chain's occupancy is then the closed
+trajectories' own):
+
+* **The closed trajectories** (section 5.3) already miss on the demo actor and on Bandai
+  ``normal``: each recording's first and last ``L`` frames (1.25 s, 76 of the 86-247
+  frames of a Bandai recording) are replaced by cross-fades, one per visit instead of two
+  ends, and a fade between two different held poses drifts where the capture holds still.
+  The path walk: the demo's left hand 4.6-5.0x the capture's speed, its still share 0.22
+  against 0.42-0.46; Bandai ``normal`` right hand 0.43x. Shorter transitions (0.3-0.6 s)
+  made it worse (13 of 40 pairs at 0.6 s): the fades get abrupter.
+* **The neighbourhood draw** moves the rest (Bandai ``sad`` and ``happy``: the path walk
+  0.96-1.54x, the draws 0.5-1.8x), its kernel favouring states that lie in many
+  neighbourhoods. A draw re-weighted so that the walk along the paths stays stationary
+  (iterative proportional fitting of per-state weights, diffusion-maps style) reached the
+  path walk's share of recordings against transitions, but met 13-17 of 40 pairs (the
+  uniform share of states, or with transitions weighed as the recordings' two ends:
+  13-20); not kept. Nor were a block of 0.6 s (16), neighbourhoods of 5-15 at 30 fps (18)
+  or a pull over 0.3 s (23 at 30,000 frames, but 7 instead of 8 of 20 and two KS misses at
+  6,000): none is better on more than one length or seed.
+
 The algorithm, per process (departures from the paper's step list in :mod:`synthesis.lgb`
 marked *[dep]*):
 

@@ -314,3 +314,53 @@ def test_demo_actor_at_200_fps_has_the_captures_dynamics(emotion: str) -> None:
         # the share of walking the chain visits); the paper's LGB: 15-650x
         assert 0.3 <= ratio <= 6.0, (name, ratio)
         assert ratio < baseline / 5, (name, ratio, baseline)
+
+
+# --- where the remaining misses come from (issue 11, see synthesis/lgb_dynamic.py) --------
+
+
+@pytest.fixture(scope="module")
+def bandai_short(bandai):
+    """Every Bandai style at 6,000 frames (200 s at 30 fps): fast, and long enough for
+    the medians (seed 11 as the bench)."""
+    return {style: _figures(motions, 6000) for style, motions in bandai.items()}
+
+
+def test_bandai_output_moves_as_the_observations_it_draws(bandai_short) -> None:
+    # The output's median hand / head / foot speed is that of the observations the chain
+    # draws (the lead's own recorded step) to within 15 % on every process: what misses
+    # the speed target is *where* the chain dwells, not how it emits (the paper's
+    # barycentres, or a pull of 1, jitter far above the draws' speed).
+    from synthesis.resample import PROCESSES
+
+    for style, (inputs, resampled, _, _) in bandai_short.items():
+        fps = inputs[0].fps
+        for process in PROCESSES:
+            result = resampled.results[process.name]
+            hand = slice(3, 6) if process.name.startswith("arm") else slice(0, 3)
+            observed = resampled.closed.frames[:, process.columns][:, hand]
+            drawn = np.linalg.norm(observed[result.source] - observed[result.previous], axis=1) * fps
+            emitted = np.linalg.norm(np.diff(result.frames[:, hand], axis=0), axis=1) * fps
+            ratio = np.median(emitted) / np.median(drawn)
+            assert 0.85 <= ratio <= 1.15, (style, process.name, ratio)
+
+
+def test_bandai_targets_at_6000_frames(bandai_short) -> None:
+    # per target, the (style, process) pairs of 20 that meet it; the figures when this was
+    # written in brackets (bench/bench_lgb_dynamics.py has the 30,000-frame ones)
+    met = {"all": 0, "speed": 0, "acceleration": 0, "reversals": 0, "still": 0}
+    for inputs, resampled, before, after in bandai_short.values():
+        report = resampled.report(inputs)
+        for name in before:
+            misses = [m.split()[0] for m in meets_targets(before[name], after[name])]
+            met["all"] += not misses
+            for target in ("speed", "acceleration", "reversals", "still"):
+                met[target] += target not in misses
+            r = report[name]
+            assert np.mean(r["ks"]) <= 0.3, (name, np.mean(r["ks"]))
+            assert r["novel_share"] >= 0.3 and r["longest_copied_seconds"] <= 3.0, name
+    assert met["reversals"] == 20, met  # [20]
+    assert met["acceleration"] >= 17, met  # [18]
+    assert met["speed"] >= 12, met  # [13]
+    assert met["still"] >= 10, met  # [11]
+    assert met["all"] >= 7, met  # [8]
