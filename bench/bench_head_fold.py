@@ -28,7 +28,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from synthesis.bvh import read_bvh  # noqa: E402
+from emotion_sets import emotion_sets  # noqa: E402  (this folder)
+
 from synthesis.chains import chain_roles  # noqa: E402
 from synthesis.ik.pelvis_lean import head_rise  # noqa: E402
 from synthesis.kinematics import forward_kinematics  # noqa: E402
@@ -40,23 +41,8 @@ from synthesis.resample import (  # noqa: E402
     window_trajectories,
 )
 
-BANDAI = ROOT.parent / "shared" / "mocap" / "bandai-namco-1"
-STYLES = ("angry", "happy", "normal", "sad", "tired")
 FOLD = 0.8  # a head below this share of its usual height above the shoulders
 SEED = 0
-
-
-def emotion_sets():
-    """(label, motions) of every Bandai style and every demo emotion."""
-    from synthesis.demo_actor import ACTIONS, EMOTIONS, generate_clip
-
-    if BANDAI.is_dir():
-        for style in STYLES:
-            yield f"bandai {style}", [read_bvh(p) for p in sorted(BANDAI.glob(f"*_{style}_*.bvh"))]
-    else:
-        print(f"{BANDAI} absent: demo actor only")
-    for emotion in EMOTIONS:
-        yield f"demo {emotion}", [generate_clip(a, emotion, rng=0) for a in ACTIONS]
 
 
 def _figures(motions, windows, roles, usual, lean: bool) -> tuple[float, float, float]:

@@ -38,7 +38,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from synthesis.bvh import read_bvh  # noqa: E402
+from emotion_sets import emotion_sets  # noqa: E402  (this folder)
+
 from synthesis.dynamics import body_scale, dynamics_figures, meets_targets  # noqa: E402
 from synthesis.mapping import detect_chain_map  # noqa: E402
 from synthesis.resample import (  # noqa: E402
@@ -50,22 +51,7 @@ from synthesis.resample import (  # noqa: E402
 )
 from synthesis.trajectories import extract_trajectories  # noqa: E402
 
-BANDAI = ROOT.parent / "shared" / "mocap" / "bandai-namco-1"
-STYLES = ("angry", "happy", "normal", "sad", "tired")
 SEED = 11
-
-
-def emotion_sets():
-    """(label, motions) of every Bandai style and every demo emotion."""
-    from synthesis.demo_actor import ACTIONS, EMOTIONS, generate_clip
-
-    if BANDAI.is_dir():
-        for style in STYLES:
-            yield f"bandai {style}", [read_bvh(p) for p in sorted(BANDAI.glob(f"*_{style}_*.bvh"))]
-    else:
-        print(f"{BANDAI} absent: demo actor only")
-    for emotion in EMOTIONS:
-        yield f"demo {emotion}", [generate_clip(a, emotion, rng=0) for a in ACTIONS]
 
 
 def _row(label: str, inputs, output, scale, report=None) -> tuple[str, int]:
