@@ -4,18 +4,23 @@ The frames are the demo actor's walk (looped to 10 s, 200 fps capture), drawn on
 figure at 640x480 and 30 fps and kept in memory, so every encoder gets the same pictures.
 Printed, all in the same run (the machine is shared: compare within a run, never across):
 
-* per codec, the previous settings (:data:`BASELINE`, the baseline) and the current ones
-  (:data:`synthesis.codecs.CODECS`): encode frames per CPU second (one encoder thread, the
-  frames fed through :func:`synthesis.codecs.open_encoders`, BGR to I420 included), file size,
-  and PSNR (dB, mean over frames, BGR) of the file decoded by PyAV against the drawn frames;
-  OpenCV's ``VideoWriter`` VP8 (the encoder before PyAV) as a further reference;
+* per codec, the previous settings (:data:`BASELINE`, the baseline), those of commit c4d0c56
+  where they differ (:data:`BEFORE`: H.264 with its loop filter, VP8 without the encode
+  breakout) and the current ones (:data:`synthesis.codecs.CODECS`): encode frames per CPU
+  second (one encoder thread, the frames fed through :func:`synthesis.codecs.open_encoders`,
+  BGR to I420 included), file size, and PSNR (dB, BGR, the mean and the worst frame) of the
+  file decoded by PyAV against the drawn frames; OpenCV's ``VideoWriter`` VP8 (the encoder
+  before PyAV) as a further reference;
+* each encoder's floor: the same number of frames of the empty stage (the floor without a
+  figure), what the library costs a frame whatever is drawn;
 * the frame feed (BGR to I420 into an encoder frame) as it was (fresh arrays per frame) and as
   it is (buffers reused);
 * drawing and encoding both renditions, with the previous settings frame by frame (the
-  baseline), the current ones frame by frame (``batch=1``) and in turns of
-  :data:`synthesis.codecs.BATCH` frames per encoder (the default); the production path,
-  ``render_stick`` (resample, draw, encode MP4 and WebM, read both back, checksum), and where
-  its milliseconds per frame go, against the target of 300 frames/s;
+  baseline), the current ones frame by frame (``batch=1``), those of :data:`BEFORE` and the
+  current ones in turns of :data:`synthesis.codecs.BATCH` frames per encoder (the default);
+  the production path, ``render_stick`` (resample, draw, encode MP4 and WebM, read both
+  back, checksum) with WebM VP9 or VP8 and with one rendition alone, and where its
+  milliseconds per frame go, against the target of 300 frames/s;
 * with ``--sweep``, every option set tried for each codec (:data:`SWEEP`), against the
   previous settings in the same run.
 
@@ -44,6 +49,7 @@ from bench_render import demo_figure  # noqa: E402
 from synthesis.camera import Camera  # noqa: E402
 from synthesis.codecs import BATCH, CODECS, EncoderSettings, open_encoders  # noqa: E402
 from synthesis.render import RenderStyle, render_stick, resample_to_video, stick_frames  # noqa: E402
+from synthesis.render.painter import Painter  # noqa: E402
 
 # The settings before this tuning (commit 9abaf22), kept as the baseline.
 BASELINE = {
@@ -56,6 +62,19 @@ BASELINE = {
     ),
     "vp8": dataclasses.replace(
         CODECS["vp8"], options={"deadline": "realtime", "cpu-used": "8", "crf": "10", "b": "1M"}
+    ),
+}
+
+# The settings of commit c4d0c56 where the current ones differ: x264 with its loop filter,
+# VP8 without the encode breakout (``static-thresh``); VP9 is unchanged.
+BEFORE = {
+    "h264": dataclasses.replace(
+        CODECS["h264"],
+        options={**CODECS["h264"].options, "x264-params": "bframes=0:subme=1:me=dia:rc-lookahead=5"},
+    ),
+    "vp9": CODECS["vp9"],
+    "vp8": dataclasses.replace(
+        CODECS["vp8"], options={k: v for k, v in CODECS["vp8"].options.items() if k != "static-thresh"}
     ),
 }
 
@@ -175,24 +194,25 @@ def _new_feed(frames: list[np.ndarray]) -> None:
             encoders.write(frame)
 
 
-def _psnr(frames: list[np.ndarray], path: Path) -> tuple[float, int]:
+def _psnr(frames: list[np.ndarray], path: Path) -> tuple[float, float, int]:
+    """Mean and worst PSNR (dB) of the decoded file against ``frames``, and frames decoded."""
     import av
 
     scores = []
     with av.open(str(path)) as container:
         for frame, decoded in zip(frames, container.decode(video=0), strict=False):
             scores.append(cv2.PSNR(frame, decoded.to_ndarray(format="bgr24")))
-    return float(np.mean(scores)), len(scores)
+    return float(np.mean(scores)), float(np.min(scores)), len(scores)
 
 
 def _table(frames, runs: dict[str, tuple[Path, object]], repeat: int) -> dict[str, float]:
     seconds = _best_cpu({label: (lambda fn=fn, p=p: fn(p)) for label, (p, fn) in runs.items()}, repeat)
     n = len(frames)
     for label, (path, _) in runs.items():
-        psnr, decoded = _psnr(frames, path)
+        psnr, worst, decoded = _psnr(frames, path)
         print(
             f"  {label:<44} {n / seconds[label]:>8,.0f} {seconds[label] / n * 1e3:>6.2f} "
-            f"{path.stat().st_size / 1e3:>8,.0f} {psnr:>8.2f} {decoded:>6}"
+            f"{path.stat().st_size / 1e3:>8,.0f} {psnr:>8.2f} {worst:>6.2f} {decoded:>6}"
         )
     return seconds
 
@@ -230,20 +250,39 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{n} frames of {style.width}x{style.height} at 30 fps (stick figure, demo walk), load {_load()}")
     for label, seconds in draw.items():
         print(f"  {label:<44} {n / seconds:>8,.0f} frames/CPU-s {seconds / n * 1e3:>6.2f} ms/frame")
-    header = f"  {'encoder':<44} {'frames/CPU-s':>8} {'ms':>6} {'size kB':>8} {'PSNR dB':>8} {'frames':>6}"
+    header = (
+        f"  {'encoder':<44} {'frames/CPU-s':>8} {'ms':>6} {'size kB':>8} {'PSNR dB':>8} {'worst':>6} "
+        f"{'frames':>6}"
+    )
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         print(f"\nencoders, previous settings (baseline) against current, load {_load()}\n{header}")
         runs = {"OpenCV VP8 (before PyAV)": (tmp / "opencv.webm", lambda p: _opencv_vp8(frames, p))}
         for codec in ("h264", "vp9", "vp8"):
             ext = CODECS[codec].container
-            for tag, settings in (("previous", BASELINE[codec]), ("current", CODECS[codec])):
+            tags = [("previous", BASELINE[codec]), ("c4d0c56", BEFORE[codec]), ("current", CODECS[codec])]
+            for tag, settings in tags:
+                if tag == "c4d0c56" and settings == CODECS[codec]:
+                    continue
                 label = f"{codec} {tag}: {_describe(settings)}"
                 runs[label] = (
                     tmp / f"{codec}-{tag}.{ext}",
                     lambda p, s=settings: _encode(frames, {"x": (p, s)}),
                 )
         _table(frames, runs, args.repeat)
+        stage = [Painter(cam, style).background] * n  # the empty stage, every frame alike
+        print(f"\neach encoder's floor: {n} frames of the empty stage, load {_load()}\n{header}")
+        _table(
+            stage,
+            {
+                f"{codec} current, empty stage": (
+                    tmp / f"stage-{codec}.{CODECS[codec].container}",
+                    lambda p, s=CODECS[codec]: _encode(stage, {"x": (p, s)}),
+                )
+                for codec in ("h264", "vp9", "vp8")
+            },
+            args.repeat,
+        )
         if args.sweep:
             for codec, sets in SWEEP.items():
                 print(f"\nsweep: {codec}, each option set against the previous settings, load {_load()}")
@@ -259,7 +298,7 @@ def main(argv: list[str] | None = None) -> int:
                     args.repeat,
                 )
 
-        def render(webm: str):
+        def render(webm: str, mp4: bool = True):
             return lambda: render_stick(
                 capture,
                 parents,
@@ -267,8 +306,16 @@ def main(argv: list[str] | None = None) -> int:
                 fps=200.0,
                 head=head,
                 camera=cam,
-                mp4=True,
+                mp4=mp4,
                 webm_codec=webm,
+            )
+
+        def render_mp4_only():
+            # write_video always makes the WebM: the MP4 alone is timed through open_encoders,
+            # with the same drawing and frame feed.
+            return _encode(
+                stick_frames(video, parents, cam, style=style, head=head, reuse=True),
+                {"mp4": (tmp / "alone.mp4", CODECS["h264"])},
             )
 
         def draw_and_encode(settings: dict[str, EncoderSettings], batch: int = BATCH):
@@ -279,14 +326,18 @@ def main(argv: list[str] | None = None) -> int:
             )
 
         both = {"h264": CODECS["h264"], "vp9": CODECS["vp9"]}
-        split = {}  # the encoders' own split of the fastest draw + encode run
+        both_vp8 = {"h264": CODECS["h264"], "vp8": CODECS["vp8"]}
+        splits = {"vp9": {}, "vp8": {}}  # the encoders' own split of the fastest draw + encode run
 
-        def timed_draw_and_encode():
-            start = time.process_time()
-            parts = draw_and_encode(both)()
-            total = time.process_time() - start
-            if total < split.get("total", np.inf):
-                split.update(parts, total=total)
+        def timed_draw_and_encode(settings, split):
+            def run():
+                start = time.process_time()
+                parts = draw_and_encode(settings)()
+                total = time.process_time() - start
+                if total < split.get("total", np.inf):
+                    split.update(parts, total=total)
+
+            return run
 
         pipeline = _best_cpu(
             {
@@ -294,26 +345,44 @@ def main(argv: list[str] | None = None) -> int:
                     {"h264": BASELINE["h264"], "vp9": BASELINE["vp9"]}, batch=1
                 ),
                 "draw + both, current settings, batch=1": draw_and_encode(both, batch=1),
-                f"draw + both, current settings, batch={BATCH}": timed_draw_and_encode,
+                f"draw + MP4 + WebM VP9, c4d0c56, batch={BATCH}": draw_and_encode(
+                    {"h264": BEFORE["h264"], "vp9": BEFORE["vp9"]}
+                ),
+                f"draw + MP4 + WebM VP8, c4d0c56, batch={BATCH}": draw_and_encode(
+                    {"h264": BEFORE["h264"], "vp8": BEFORE["vp8"]}
+                ),
+                f"draw + MP4 + WebM VP9, current, batch={BATCH}": timed_draw_and_encode(both, splits["vp9"]),
+                f"draw + MP4 + WebM VP8, current, batch={BATCH}": timed_draw_and_encode(
+                    both_vp8, splits["vp8"]
+                ),
                 "render_stick, MP4 + WebM VP9 (default)": render("vp9"),
                 "render_stick, MP4 + WebM VP8": render("vp8"),
+                "draw + MP4 alone (open_encoders)": render_mp4_only,
+                "render_stick, WebM VP9 alone": render("vp9", mp4=False),
+                "render_stick, WebM VP8 alone": render("vp8", mp4=False),
             },
             args.repeat,
         )
         print(f"\nrender + encode both renditions (target >= 300 frames/CPU-s), load {_load()}")
         for label, seconds in pipeline.items():
             print(f"  {label:<44} {n / seconds:>8,.0f} frames/CPU-s {seconds / n * 1e3:>6.2f} ms/frame")
-        total = pipeline["render_stick, MP4 + WebM VP9 (default)"]
-        parts = {
-            "VP9 encoder + muxer": split["vp9"],
-            "H.264 encoder + muxer": split["h264"],
-            "drawing (and the generator)": split["total"] - split["vp9"] - split["h264"] - split["feed"],
-            "BGR -> I420 into the encoder frame": split["feed"],
-            "the rest of render_stick (resample, read-back, SHA-256)": total - split["total"],
-        }
-        print(f"  where render_stick's {total / n * 1e3:.2f} ms per frame go (the target allows 3.33):")
-        for label, seconds in parts.items():
-            print(f"    {label:<56} {seconds / n * 1e3:>6.2f} ms {100 * seconds / total:>5.1f} %")
+        for webm, split in splits.items():
+            total = pipeline[
+                f"render_stick, MP4 + WebM {webm.upper()}" + (" (default)" if webm == "vp9" else "")
+            ]
+            parts = {
+                f"{webm.upper()} encoder + muxer": split[webm],
+                "H.264 encoder + muxer": split["h264"],
+                "drawing (and the generator)": split["total"] - split[webm] - split["h264"] - split["feed"],
+                "BGR -> I420 into the encoder frame": split["feed"],
+                "the rest of render_stick (resample, read-back, SHA-256)": total - split["total"],
+            }
+            print(
+                f"  where render_stick's {total / n * 1e3:.2f} ms per frame go with WebM {webm.upper()} "
+                "(the target allows 3.33):"
+            )
+            for label, seconds in parts.items():
+                print(f"    {label:<56} {seconds / n * 1e3:>6.2f} ms {100 * seconds / total:>5.1f} %")
     return 0
 
 

@@ -19,15 +19,26 @@ speed, size and PSNR of each against OpenCV's VP8 on identical frames).
   and the hexagon search buy about nothing, while MB-tree, which the lookahead feeds,
   is what keeps the static stage cheap (about half the size of ``superfast``, which turns
   it off). Against the previous ``veryfast``/``tune=animation``/``crf=23``: 1.6x the
-  encoding speed, the same PSNR (39.8 dB), a file about 18 % larger. One thread per
-  encoder, since a render worker is one process per core.
+  encoding speed, the same PSNR (39.8 dB), a file about 18 % larger. The loop filter is
+  off (``no-deblock``): it cost 0.3-0.5 ms of the encoder's 1.7-2.3 ms a frame and, on a
+  flat stage with anti-aliased lines, bought nothing measurable (PSNR 39.73 dB against
+  39.76, the same size within 0.3 %). One thread per encoder, since a render worker is
+  one process per core.
 * **WebM**, VP9 by default (``deadline=realtime``, speed 9, constant quality ``crf=32``,
   ``lag-in-frames=0``): on these clips about 40 % smaller than VP8 at the same PSNR.
   Speed 9 is set with FFmpeg's ``speed`` alias of ``cpu-used``, whose own range stops at 8
   in this build; it is 15-20 % faster than 8 for a file about 12 % larger. No lag: the
   realtime mode makes no alternate reference frames, so buffered frames only cost time.
   VP8 (``cpu-used=16``, its fastest realtime speed, ``crf=10``, a 1 Mbit/s cap, no lag)
-  stays available for old WebM players.
+  stays available for old WebM players. Its ``static-thresh=1000`` (encode breakout: a
+  macroblock whose best prediction so far leaves a luma sum of squared errors under 1000,
+  and a chroma one under 500, is coded as a skip without searching further) halves its
+  time on a static stage at the same size (PSNR 40.3 dB against 40.0: the bits the stage
+  no longer takes under the 1 Mbit/s cap go to the figure). What a skip can leave is
+  bounded: the error is against the decoded reference, so it never accumulates past an
+  RMS of 2 levels per pixel in a macroblock (a bone moved by a tenth of a pixel already
+  leaves 10^4). VP9's ``static-thresh`` (its realtime encode breakout) changed nothing
+  measurable, so it is not set.
 * Colour: frames are drawn in BGR and converted once per frame to I420 with OpenCV
   (BT.601, limited range; faster than swscale and shared by every encoder), into one
   buffer and one encoder frame reused for the whole clip; the streams are tagged BT.601 /
@@ -88,7 +99,7 @@ CODECS = {
         options={
             "preset": "veryfast",
             "crf": "21",
-            "x264-params": "bframes=0:subme=1:me=dia:rc-lookahead=5",
+            "x264-params": "bframes=0:subme=1:me=dia:rc-lookahead=5:no-deblock=1",
             "profile": "main",
             "level": "3.1",
         },
@@ -113,7 +124,14 @@ CODECS = {
         codec="vp8",
         library="libvpx",
         container="webm",
-        options={"deadline": "realtime", "cpu-used": "16", "crf": "10", "b": "1M", "lag-in-frames": "0"},
+        options={
+            "deadline": "realtime",
+            "cpu-used": "16",
+            "crf": "10",
+            "b": "1M",
+            "lag-in-frames": "0",
+            "static-thresh": "1000",
+        },
         mime_type='video/webm; codecs="vp8"',
     ),
 }

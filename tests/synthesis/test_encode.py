@@ -93,25 +93,29 @@ def _psnr(a: list[np.ndarray], b: list[np.ndarray]) -> float:
     return float(np.mean([cv2.PSNR(x, y) for x, y in zip(a, b, strict=True)]))
 
 
-def test_mp4_and_webm_decode_to_the_rendered_frames(tmp_path):
+@pytest.mark.parametrize("webm_codec", ["vp9", "vp8"])
+def test_mp4_and_webm_decode_to_the_rendered_frames(tmp_path, webm_codec):
     """Both renditions of a real stick-figure clip: codec, profile, pixel format, size,
-    frame count, ``+faststart``, checksum, and the content within a PSNR bound."""
+    frame count, ``+faststart``, checksum, and the content within a PSNR bound, frame by
+    frame (VP8's encode breakout and x264 without its loop filter keep every frame)."""
     import hashlib
 
     from synthesis.camera import Camera
     from synthesis.demo_actor import generate_clip
     from synthesis.render import RenderStyle, figure_from_motion, resample_to_video, stick_frames
+    from synthesis.render.painter import Painter
 
     figure = figure_from_motion(generate_clip("walk", "happiness", rng=0))
     video = resample_to_video(figure.positions, fps=figure.fps)[:45]
-    frames = list(
-        stick_frames(
-            video, figure.parents, Camera.fit(figure.positions), style=RenderStyle(), head=figure.head
-        )
-    )
-    result = write_video(iter(frames), tmp_path / "clip.webm", mp4=True)
+    camera = Camera.fit(figure.positions)
+    frames = list(stick_frames(video, figure.parents, camera, style=RenderStyle(), head=figure.head))
+    stage = Painter(camera, RenderStyle()).background
+    result = write_video(iter(frames), tmp_path / "clip.webm", mp4=True, webm_codec=webm_codec)
     assert list(result.files) == ["mp4", "webm"]  # the order of the <source> elements
-    expected = {"mp4": ("h264", "mov,mp4,m4a,3gp,3g2,mj2", "Main"), "webm": ("vp9", "matroska,webm", None)}
+    expected = {
+        "mp4": ("h264", "mov,mp4,m4a,3gp,3g2,mj2", "Main"),
+        "webm": (webm_codec, "matroska,webm", None),
+    }
     for kind, rendition in result.files.items():
         decoded, props = _decode(rendition.path)
         codec, container, profile = expected[kind]
@@ -128,6 +132,17 @@ def test_mp4_and_webm_decode_to_the_rendered_frames(tmp_path):
         # frame by frame too: the encoder frame is refilled in place for every frame
         assert min(cv2.PSNR(x, y) for x, y in zip(frames, decoded, strict=True)) > 32.0, kind
         assert _psnr(frames, [np.roll(f, 8, axis=1) for f in decoded]) < 30.0  # it can tell
+        # The figure itself, where the full frame's PSNR hardly sees it (a few per cent of
+        # the pixels): measured 27.0 dB (H.264), 28.4 (VP9), 28.9 (VP8, whose encode
+        # breakout at 30,000 instead of 1,000 skips moving limbs: 26.4).
+        figure_psnr = np.mean(
+            [
+                cv2.PSNR(x[mask], y[mask])
+                for x, y in zip(frames, decoded, strict=True)
+                for mask in [np.any(x != stage, axis=2)]
+            ]
+        )
+        assert figure_psnr > {"h264": 26.0, "vp9": 27.3, "vp8": 27.9}[codec], (kind, figure_psnr)
     head = result.files["mp4"].path.read_bytes()
     assert head.find(b"moov") < head.find(b"mdat")  # +faststart: the index comes first
 
