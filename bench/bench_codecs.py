@@ -13,11 +13,14 @@ Printed, all in the same run (the machine is shared: compare within a run, never
   before PyAV) as a further reference;
 * each encoder's floor: the same number of frames of the empty stage (the floor without a
   figure), what the library costs a frame whatever is drawn;
-* the frame feed (BGR to I420 into an encoder frame) as it was (fresh arrays per frame) and as
-  it is (buffers reused);
+* the frame feed (BGR to I420 into an encoder frame) as it was (fresh arrays per frame), with
+  buffers reused over whole frames, and as it is: only each frame's region
+  (:func:`synthesis.render.stick_regions`, its cost included) joined with the one the pooled
+  frame held;
 * drawing and encoding both renditions, with the previous settings frame by frame (the
   baseline), the current ones frame by frame (``batch=1``), those of :data:`BEFORE` and the
-  current ones in turns of :data:`synthesis.codecs.BATCH` frames per encoder (the default);
+  current ones in turns of :data:`synthesis.codecs.BATCH` frames per encoder (the default),
+  over whole frames (as at c4d0c56) and over the figure's regions (as ``render_stick`` now);
   the production path, ``render_stick`` (resample, draw, encode MP4 and WebM, read both
   back, checksum) with WebM VP9 or VP8 and with one rendition alone, and where its
   milliseconds per frame go, against the target of 300 frames/s;
@@ -48,7 +51,13 @@ from bench_render import demo_figure  # noqa: E402
 
 from synthesis.camera import Camera  # noqa: E402
 from synthesis.codecs import BATCH, CODECS, EncoderSettings, open_encoders  # noqa: E402
-from synthesis.render import RenderStyle, render_stick, resample_to_video, stick_frames  # noqa: E402
+from synthesis.render import (  # noqa: E402
+    RenderStyle,
+    render_stick,
+    resample_to_video,
+    stick_frames,
+    stick_regions,
+)
 from synthesis.render.painter import Painter  # noqa: E402
 
 # The settings before this tuning (commit 9abaf22), kept as the baseline.
@@ -167,12 +176,21 @@ def _opencv_vp8(frames: list[np.ndarray], path: Path) -> None:
 
 
 def _encode(
-    frames, targets: dict[str, tuple[Path, EncoderSettings]], size=(640, 480), batch: int = BATCH
+    frames,
+    targets: dict[str, tuple[Path, EncoderSettings]],
+    size=(640, 480),
+    batch: int = BATCH,
+    boxes=None,
 ) -> dict[str, float]:
-    """Encode; return the encoders' CPU seconds by part (``feed`` and each target)."""
+    """Encode; return the encoders' CPU seconds by part (``feed`` and each target).
+
+    ``boxes``: a callable giving each frame's region (``stick_regions``), called inside the
+    timing, or None to convert whole frames.
+    """
+    regions = None if boxes is None else boxes().tolist()
     with open_encoders(targets, fps=30.0, width=size[0], height=size[1], batch=batch) as encoders:
-        for frame in frames:
-            encoders.write(frame)
+        for k, frame in enumerate(frames):
+            encoders.write(frame, None if regions is None else regions[k])
         encoders.finish()
     return encoders.cpu_seconds
 
@@ -186,12 +204,14 @@ def _old_feed(frames: list[np.ndarray]) -> None:
         frame.color_range, frame.colorspace = 1, 6
 
 
-def _new_feed(frames: list[np.ndarray]) -> None:
-    """The current feed without an encoder: :class:`synthesis.codecs._Encoders` with no target."""
+def _new_feed(frames: list[np.ndarray], boxes=None) -> None:
+    """The current feed without an encoder: :class:`synthesis.codecs._Encoders` with no
+    target, whole frames or (``boxes``, a callable) each frame's region."""
     height, width = frames[0].shape[:2]
+    regions = None if boxes is None else boxes().tolist()
     with open_encoders({}, fps=30.0, width=width, height=height) as encoders:
-        for frame in frames:
-            encoders.write(frame)
+        for k, frame in enumerate(frames):
+            encoders.write(frame, None if regions is None else regions[k])
 
 
 def _psnr(frames: list[np.ndarray], path: Path) -> tuple[float, float, int]:
@@ -231,6 +251,10 @@ def main(argv: list[str] | None = None) -> int:
     cam = Camera.fit(capture)
     frames = list(stick_frames(video, parents, cam, style=style, head=head))
     n = len(frames)
+
+    def regions():
+        return stick_regions(video, parents, cam, style=style, head=head)
+
     draw = _best_cpu(
         {
             "drawing, streamed, one reused array": lambda: sum(
@@ -243,7 +267,8 @@ def main(argv: list[str] | None = None) -> int:
                 stick_frames(video, parents, cam, style=style, head=head)
             ),
             "frame feed before (fresh arrays)": lambda: _old_feed(frames),
-            "frame feed now (reused buffers)": lambda: _new_feed(frames),
+            "frame feed, whole frames (reused buffers)": lambda: _new_feed(frames),
+            "frame feed now, the figure's regions": lambda: _new_feed(frames, regions),
         },
         args.repeat,
     )
@@ -312,17 +337,19 @@ def main(argv: list[str] | None = None) -> int:
 
         def render_mp4_only():
             # write_video always makes the WebM: the MP4 alone is timed through open_encoders,
-            # with the same drawing and frame feed.
+            # with the same drawing and frame feed (the figure's regions, as render_stick).
             return _encode(
                 stick_frames(video, parents, cam, style=style, head=head, reuse=True),
                 {"mp4": (tmp / "alone.mp4", CODECS["h264"])},
+                boxes=regions,
             )
 
-        def draw_and_encode(settings: dict[str, EncoderSettings], batch: int = BATCH):
+        def draw_and_encode(settings: dict[str, EncoderSettings], batch: int = BATCH, boxes=None):
             return lambda: _encode(
                 stick_frames(video, parents, cam, style=style, head=head, reuse=True),
                 {k: (tmp / f"both.{s.container}", s) for k, s in settings.items()},
                 batch=batch,
+                boxes=boxes,
             )
 
         both = {"h264": CODECS["h264"], "vp9": CODECS["vp9"]}
@@ -332,7 +359,7 @@ def main(argv: list[str] | None = None) -> int:
         def timed_draw_and_encode(settings, split):
             def run():
                 start = time.process_time()
-                parts = draw_and_encode(settings)()
+                parts = draw_and_encode(settings, boxes=regions)()
                 total = time.process_time() - start
                 if total < split.get("total", np.inf):
                     split.update(parts, total=total)
@@ -351,6 +378,7 @@ def main(argv: list[str] | None = None) -> int:
                 f"draw + MP4 + WebM VP8, c4d0c56, batch={BATCH}": draw_and_encode(
                     {"h264": BEFORE["h264"], "vp8": BEFORE["vp8"]}
                 ),
+                "draw + MP4 + WebM VP9, current, whole frames": draw_and_encode(both),
                 f"draw + MP4 + WebM VP9, current, batch={BATCH}": timed_draw_and_encode(both, splits["vp9"]),
                 f"draw + MP4 + WebM VP8, current, batch={BATCH}": timed_draw_and_encode(
                     both_vp8, splits["vp8"]
@@ -374,7 +402,7 @@ def main(argv: list[str] | None = None) -> int:
                 f"{webm.upper()} encoder + muxer": split[webm],
                 "H.264 encoder + muxer": split["h264"],
                 "drawing (and the generator)": split["total"] - split[webm] - split["h264"] - split["feed"],
-                "BGR -> I420 into the encoder frame": split["feed"],
+                "BGR -> I420 into the encoder frame (the figure's region)": split["feed"],
                 "the rest of render_stick (resample, read-back, SHA-256)": total - split["total"],
             }
             print(

@@ -40,9 +40,12 @@ speed, size and PSNR of each against OpenCV's VP8 on identical frames).
   leaves 10^4). VP9's ``static-thresh`` (its realtime encode breakout) changed nothing
   measurable, so it is not set.
 * Colour: frames are drawn in BGR and converted once per frame to I420 with OpenCV
-  (BT.601, limited range; faster than swscale and shared by every encoder), into one
-  buffer and one encoder frame reused for the whole clip; the streams are tagged BT.601 /
-  limited range (smpte170m), so players do not guess.
+  (BT.601, limited range; faster than swscale and shared by every encoder), into a pool
+  of encoder frames reused for the whole clip; the streams are tagged BT.601 / limited
+  range (smpte170m), so players do not guess. Given each frame's box outside which it is
+  the bare stage (:func:`synthesis.render.stick_regions`), only the box joined with the
+  one the pooled frame held is converted (the same bits; the stick figure's boxes cover
+  about a fifth of the frame).
 * Speed, on the shared 2-core machine under load 2 to 6 (``bench/bench_codecs.py``, one
   core): drawing and encoding both renditions ran at 130-230 frames per CPU second against
   120-146 with the previous settings in the same runs, short of the 300 aimed at. VP9
@@ -216,6 +219,7 @@ class _Encoders:
         if isinstance(batch, bool) or not isinstance(batch, int) or not 1 <= batch <= 64:
             raise ValueError(f"`batch` must be an integer within [1, 64], got {batch!r}")
         self._i420 = np.empty((height * 3 // 2, width), dtype=np.uint8)
+        self._scratch = np.empty(height * width * 3 // 2, dtype=np.uint8)  # a box's I420
         quarter = (height // 2) * (width // 2)
         chroma = self._i420[height:].reshape(-1)
         sources = [self._i420[:height]] + [
@@ -233,22 +237,56 @@ class _Encoders:
                 )
             ]
             self._pool.append((frame, copies))
+        # The box (top, bottom, left, right) outside which each pool frame holds the stage,
+        # None when it may differ anywhere (or holds nothing yet).
+        self._boxes: list[tuple[int, int, int, int] | None] = [None] * batch
         self._pending = 0
 
-    def write(self, bgr: np.ndarray) -> None:
-        """Convert one BGR frame (H, W, 3) for every rendition; encoded with its batch."""
+    def write(self, bgr: np.ndarray, box: tuple[int, int, int, int] | None = None) -> None:
+        """Convert one BGR frame (H, W, 3) for every rendition; encoded with its batch.
+
+        ``box``, pixels (top, bottom, left, right), half-open: the frame equals the stage
+        (one background common to every frame given a box) outside it. The pool frame it
+        refills then gets only the union of this box and the one it held converted, the
+        rest being the stage in both; OpenCV converts each pixel (each 2x2 block, for the
+        chroma) alone, so the result is the full conversion's to the bit (tested). The
+        stick figure covers about a fifth of a 640x480 frame.
+        """
         import cv2
 
         start = time.process_time()
-        frame, copies = self._pool[self._pending]
-        cv2.cvtColor(bgr, cv2.COLOR_BGR2YUV_I420, dst=self._i420)
-        for plane, source in copies:
-            plane[...] = source
+        slot = self._pending
+        frame, copies = self._pool[slot]
+        held, self._boxes[slot] = self._boxes[slot], box
+        if box is None or held is None:
+            cv2.cvtColor(bgr, cv2.COLOR_BGR2YUV_I420, dst=self._i420)
+            for plane, source in copies:
+                plane[...] = source
+        else:
+            self._convert_box(bgr, copies, _union_even(box, held, self.height, self.width))
         frame.pts = None  # each stream numbers its frames, as for a fresh frame
         self._pending += 1
         self.cpu_seconds["feed"] += time.process_time() - start
         if self._pending == len(self._pool):
             self._encode_pending()
+
+    def _convert_box(self, bgr: np.ndarray, copies: list, box: tuple[int, int, int, int]) -> None:
+        """Convert ``bgr[top:bottom, left:right]`` (even bounds) into the frame's planes."""
+        import cv2
+
+        top, bottom, left, right = box
+        rows, cols = bottom - top, right - left
+        if rows <= 0 or cols <= 0:
+            return
+        luma = rows * cols
+        i420 = self._scratch[: luma * 3 // 2].reshape(rows * 3 // 2, cols)
+        cv2.cvtColor(bgr[top:bottom, left:right], cv2.COLOR_BGR2YUV_I420, dst=i420)
+        flat = self._scratch
+        (y_plane, _), (u_plane, _), (v_plane, _) = copies
+        y_plane[top:bottom, left:right] = i420[:rows]
+        half = (slice(top // 2, bottom // 2), slice(left // 2, right // 2))
+        u_plane[half] = flat[luma : luma * 5 // 4].reshape(rows // 2, cols // 2)
+        v_plane[half] = flat[luma * 5 // 4 : luma * 3 // 2].reshape(rows // 2, cols // 2)
 
     def _encode_pending(self) -> None:
         now = time.process_time()
@@ -273,6 +311,18 @@ class _Encoders:
         for _, container, _ in self._outputs:
             container.close()
         self._outputs = []
+
+
+def _union_even(
+    a: tuple[int, int, int, int], b: tuple[int, int, int, int], height: int, width: int
+) -> tuple[int, int, int, int]:
+    """The bounding box of boxes ``a`` and ``b``, widened to even bounds (4:2:0 chroma
+    covers 2x2 pixels) and clipped to the frame."""
+    top = max(0, min(a[0], b[0])) & ~1
+    left = max(0, min(a[2], b[2])) & ~1
+    bottom = min(height, max(a[1], b[1]) + 1) & ~1
+    right = min(width, max(a[3], b[3]) + 1) & ~1
+    return top, bottom, left, right
 
 
 def _plane(frame, index: int, rows: int, cols: int) -> np.ndarray:

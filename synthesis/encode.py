@@ -209,6 +209,7 @@ def write_video(
     poster_index: int = 0,
     webm_codec: str = "vp9",
     threads: int = 1,
+    regions: Iterable[tuple[int, int, int, int]] | None = None,
 ) -> EncodeResult:
     """Encode frames to WebM, plus MP4 (H.264) where available, atomically.
 
@@ -232,6 +233,13 @@ def write_video(
         The WebM rendition's codec (:mod:`synthesis.codecs` gives the settings).
     threads : int
         Encoder threads per rendition.
+    regions : iterable of (top, bottom, left, right) int pixels, optional
+        One per frame, in step with ``frames``: the box (half-open) outside which the
+        frame equals the stage, a background every frame shares (as a renderer drawing a
+        figure over a static floor knows). The colour conversion then redoes only what
+        changed; the pictures encoded are the same to the bit. A box that misses part of
+        what was drawn leaves stale pixels there: :func:`synthesis.render.stick_regions`
+        is tested against the frames it bounds.
 
     Returns
     -------
@@ -273,6 +281,7 @@ def write_video(
     try:
         shape = None
         frames = iter(frames)
+        boxes = iter(regions) if regions is not None else None
         for frame in frames:
             _check_frame(frame, None, 0)
             shape = frame.shape
@@ -281,13 +290,13 @@ def write_video(
             raise ValueError("`frames` is empty: a video needs at least one frame")
         streams = {kind: (parts[kind], settings) for kind, (_, settings) in targets.items()}
         with open_encoders(streams, fps=fps, width=shape[1], height=shape[0], threads=threads) as encoders:
-            encoders.write(frame)
+            encoders.write(frame, _next_box(boxes, 0))
             # A copy: a renderer may draw the next frame into the same array (``reuse``).
             poster_frame = frame.copy() if poster is not None and poster_index <= 0 else None
             n_written = 1
             for frame in frames:
                 _check_frame(frame, shape, n_written)
-                encoders.write(frame)
+                encoders.write(frame, _next_box(boxes, n_written))
                 if poster is not None and n_written == poster_index:
                     poster_frame = frame.copy()
                 n_written += 1
@@ -324,6 +333,16 @@ def write_video(
     finally:
         for part in parts.values():
             part.unlink(missing_ok=True)
+
+
+def _next_box(boxes, index: int) -> tuple[int, int, int, int] | None:
+    if boxes is None:
+        return None
+    box = next(boxes, None)
+    if box is None:
+        raise ValueError(f"`regions` ended before frame {index}: it needs one box per frame")
+    top, bottom, left, right = (int(v) for v in box)
+    return top, bottom, left, right
 
 
 def _demux_info(path: Path) -> VideoInfo:

@@ -41,7 +41,7 @@ video files). Everything public is importable from ``synthesis.render``.
 
 from synthesis.render.figure import EFFECTOR_ROLES, Figure, figure_from_motion, fit_figure_framing, in_place
 from synthesis.render.points import as_point_array, points_frames
-from synthesis.render.stick import stick_frames
+from synthesis.render.stick import stick_frames, stick_regions
 from synthesis.render.style import RenderStyle
 from synthesis.render.video import (
     REPRESENTATIONS,
@@ -66,4 +66,5 @@ __all__ = [
     "render_stick",
     "resample_to_video",
     "stick_frames",
+    "stick_regions",
 ]

@@ -16,10 +16,10 @@ import numpy as np
 from synthesis.camera import Camera
 from synthesis.render.style import RGB, RenderStyle
 
-__all__ = ["Painter", "bgr", "check_camera"]
+__all__ = ["ONE", "Painter", "bgr", "check_camera"]
 
 _SHIFT = 4  # sub-pixel bits for cv2 drawing
-_ONE = 1 << _SHIFT
+_ONE = ONE = 1 << _SHIFT  # a pixel in the fixed-point coordinates of Painter.project
 
 
 class Painter:

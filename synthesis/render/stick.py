@@ -10,10 +10,10 @@ from collections.abc import Iterator
 import numpy as np
 
 from synthesis.camera import Camera
-from synthesis.render.painter import Painter, bgr, check_camera
+from synthesis.render.painter import ONE, Painter, bgr, check_camera
 from synthesis.render.style import RenderStyle
 
-__all__ = ["check_stick", "stick_frames"]
+__all__ = ["check_stick", "stick_frames", "stick_regions"]
 
 
 def stick_frames(
@@ -82,6 +82,57 @@ def stick_frames(
         for j in joint_order[f]:
             painter.dot(img, px[j], joint_radius[f][j], joint_bgr)
         yield painter.finish(img, small)
+
+
+def stick_regions(
+    positions: np.ndarray,
+    parents: np.ndarray,
+    camera: Camera,
+    *,
+    style: RenderStyle = RenderStyle(),
+    head: int | None = None,
+) -> np.ndarray:
+    """The box of each :func:`stick_frames` frame outside which it is the bare stage.
+
+    For :func:`synthesis.encode.write_video`'s ``regions``: the colour conversion of a
+    frame then covers the figure and its shadow, about a fifth of a 640x480 frame.
+
+    Parameters
+    ----------
+    positions, parents, camera, style, head
+        As for :func:`stick_frames`.
+
+    Returns
+    -------
+    int array of shape (F, 4), pixels
+        Top, bottom, left, right (half-open, clipped to the image): the projected joints
+        and shadow joints, widened by the thickest line's half width or the largest dot's
+        radius, plus 2 drawing pixels of anti-aliasing and one output pixel of the
+        supersampling filter.
+    """
+    positions, parents = check_stick(positions, parents)
+    check_camera(camera, style)
+    painter = Painter(camera, style)
+    ss = style.supersample
+    pixels, scale = painter.project(positions)
+    radii = np.full(len(parents), style.joint_px)
+    if head is not None:
+        radii[head] = style.head_px
+    # What stick_frames draws, in drawing pixels: lines of whole-pixel thickness (at
+    # least 1) and dots of radius at least one pixel.
+    thickest = np.max(np.round(style.bone_px * scale * ss), initial=1.0)  # bone scale <= max joint's
+    points = [pixels]
+    if style.shadows:
+        points.append(painter.project(painter.on_floor(positions))[0])
+        thickest = max(thickest, round(style.bone_px * 1.3 * ss))
+    largest_dot = max(1.0, float(np.max(radii * scale)) * ss)
+    margin = (max(thickest / 2.0, largest_dot) + 2.0) / ss + 1.0
+    xy = np.concatenate(points, axis=1) / (ONE * ss)  # (F, K, 2) output pixels, x then y
+    low = np.floor(xy.min(axis=1) - margin)
+    high = np.ceil(xy.max(axis=1) + margin) + 1
+    boxes = np.stack([low[:, 1], high[:, 1], low[:, 0], high[:, 0]], axis=1)
+    limits = np.array([style.height, style.height, style.width, style.width])
+    return np.clip(boxes, 0, limits).astype(np.int64)
 
 
 def check_stick(positions: np.ndarray, parents: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

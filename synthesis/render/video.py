@@ -19,7 +19,7 @@ from synthesis.encode import EncodeResult, write_video
 from synthesis.render.figure import Figure, figure_from_motion
 from synthesis.render.painter import check_camera
 from synthesis.render.points import as_point_array, points_frames
-from synthesis.render.stick import check_stick, stick_frames
+from synthesis.render.stick import check_stick, stick_frames, stick_regions
 from synthesis.render.style import RenderStyle
 from synthesis.skeleton import Motion
 
@@ -131,6 +131,8 @@ def render_stick(
         poster=poster,
         poster_index=len(video) // 2,
         webm_codec=webm_codec,
+        # the figure's box per frame: the colour conversion skips the bare stage
+        regions=stick_regions(video, parents, cam, style=style, head=head),
     )
 
 

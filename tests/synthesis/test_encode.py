@@ -239,6 +239,43 @@ def test_batching_frames_per_encoder_writes_the_same_file(tmp_path, codec):
         open_encoders({}, fps=30, width=160, height=120, batch=0).__enter__()
 
 
+def test_regions_convert_only_the_figure_and_give_the_same_pictures(tmp_path):
+    """With each frame's box (``stick_regions``), the colour conversion redoes only the
+    union of the box and the one the pooled encoder frame held: the same bytes of MP4
+    and the same decoded WebM as converting whole frames, and a box too small shows."""
+    from synthesis.camera import Camera
+    from synthesis.demo_actor import generate_clip
+    from synthesis.render import (
+        RenderStyle,
+        figure_from_motion,
+        resample_to_video,
+        stick_frames,
+        stick_regions,
+    )
+
+    figure = figure_from_motion(generate_clip("walk", "stress", rng=1))
+    video = resample_to_video(figure.positions, fps=figure.fps)[:40]  # 2.5 batches
+    style = RenderStyle(width=320, height=240)
+    camera = Camera.fit(figure.positions, width=320, height=240)
+    frames = list(stick_frames(video, figure.parents, camera, style=style, head=figure.head))
+    boxes = stick_regions(video, figure.parents, camera, style=style, head=figure.head)
+    assert np.mean((boxes[:, 1] - boxes[:, 0]) * (boxes[:, 3] - boxes[:, 2])) < 0.5 * 320 * 240
+    shrunk = boxes.copy()
+    shrunk[:, 1] -= (shrunk[:, 1] - shrunk[:, 0]) // 3  # a third of each figure left out
+    outputs = {}
+    for name, regions in (("whole", None), ("boxes", boxes), ("shrunk", shrunk)):
+        result = write_video(iter(frames), tmp_path / f"{name}.webm", mp4=True, regions=regions)
+        outputs[name] = {
+            kind: (r.path.read_bytes(), np.stack(_decode(r.path)[0])) for kind, r in result.files.items()
+        }
+    assert outputs["boxes"]["mp4"][0] == outputs["whole"]["mp4"][0]
+    np.testing.assert_array_equal(outputs["boxes"]["webm"][1], outputs["whole"]["webm"][1])
+    assert outputs["shrunk"]["mp4"][0] != outputs["whole"]["mp4"][0]
+    assert not np.array_equal(outputs["shrunk"]["webm"][1], outputs["whole"]["webm"][1])
+    with pytest.raises(ValueError, match="regions"):
+        write_video(iter(frames), tmp_path / "short.webm", regions=boxes[:-1])
+
+
 def test_mp4_rendition_follows_the_encoder_probe(tmp_path):
     result = write_video(_frames(5), tmp_path / "clip.webm", mp4="auto")
     if h264_available():

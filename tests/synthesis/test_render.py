@@ -24,7 +24,9 @@ from synthesis.render import (
     render_stick,
     resample_to_video,
     stick_frames,
+    stick_regions,
 )
+from synthesis.render.painter import Painter
 
 # pelvis, spine, neck, head, shoulder/elbow/hand l, r, hip/knee/ankle l, r
 PARENTS = np.array([-1, 0, 1, 2, 2, 4, 5, 2, 7, 8, 0, 10, 11, 0, 13, 14])
@@ -278,6 +280,37 @@ def test_reused_buffer_yields_the_same_frames_into_one_array(supersample):
     reused = [f.copy() for f in points_frames(pos[:, EFFECTORS], cam, fps=30.0, style=style, reuse=True)]
     np.testing.assert_array_equal(np.stack(reused), np.stack(fresh))
     assert len({f.tobytes() for f in fresh}) == len(fresh)  # the frames differ: the check can fail
+
+
+@pytest.mark.parametrize(
+    "style",
+    [
+        RenderStyle(),
+        RenderStyle(supersample=2),
+        RenderStyle(shadows=False),
+        RenderStyle(floor=False, bone_px=11.0, joint_px=2.0, head_px=19.0),
+        RenderStyle(supersample=3, bone_px=0.5, joint_px=0.3, head_px=0.5),
+    ],
+)
+@pytest.mark.parametrize("speed", [0.0, 1.2])
+def test_each_frame_is_the_bare_stage_outside_its_region(style, speed):
+    """``stick_regions`` bounds everything ``stick_frames`` draws (the encoder converts
+    only inside it), and stays much smaller than the frame (else it saves nothing)."""
+    pos = walker(90, speed=speed)
+    cam = Camera.fit(pos, width=style.width, height=style.height)
+    painter = Painter(cam, style)
+    stage = painter.finish(painter.blank())  # what a frame without a figure shows
+    boxes = stick_regions(pos, PARENTS, cam, style=style, head=3)
+    assert boxes.shape == (90, 4)
+    areas = []
+    for frame, (top, bottom, left, right) in zip(
+        stick_frames(pos, PARENTS, cam, style=style, head=3), boxes, strict=True
+    ):
+        outside = np.ones(frame.shape[:2], bool)
+        outside[top:bottom, left:right] = False
+        assert np.array_equal(frame[outside], stage[outside])
+        areas.append((bottom - top) * (right - left) / outside.size)
+    assert np.mean(areas) < 0.3, np.mean(areas)
 
 
 def test_supersampling_keeps_the_picture():
