@@ -46,11 +46,17 @@ speed, size and PSNR of each against OpenCV's VP8 on identical frames).
   the bare stage (:func:`synthesis.render.stick_regions`), only the box joined with the
   one the pooled frame held is converted (the same bits; the stick figure's boxes cover
   about a fifth of the frame).
-* Speed, on the shared 2-core machine under load 2 to 6 (``bench/bench_codecs.py``, one
-  core): drawing and encoding both renditions ran at 130-230 frames per CPU second against
-  120-146 with the previous settings in the same runs, short of the 300 aimed at. VP9
-  takes about half of a frame and H.264 about 40 % (drawing about 10 %, the colour feed
-  5 %), and no option of either (the bench's ``--sweep``) halves them at a usable size.
+* Speed (``bench/bench_codecs.py``, one core; the shared 2-core machine under load 8 to 9,
+  so every figure is against its same-run baseline): drawing and encoding both renditions
+  (alternated runs, best of 6) took 4.77 ms a frame against 5.14 with commit c4d0c56's
+  settings and whole-frame colour conversion (1.08x), and 3.70 ms against 5.09 with WebM
+  VP8 (1.38x); the MP4 alone 2.53 ms against 2.71. On the empty stage (no figure at all)
+  x264 still costs about 1.1 ms a frame and libvpx's VP9 about 1.0 (the lookahead, the
+  skip decisions, the reference frames' filtering and borders): with the figure's own
+  cost (H.264 about 0.5-0.8 ms more, VP9 about 1.0-1.4) and drawing (0.4), MP4 + VP9
+  needs about 4 ms even on an idle core, over the 3.33 ms of 300 frames/s. With VP8 as
+  the WebM (about 1.6x the VP9 file at the same PSNR) the pair took 3.70 ms under that
+  load (270 frames/CPU-s); it was not measured on an idle core.
 """
 
 from __future__ import annotations
