@@ -20,7 +20,7 @@ speed, size and PSNR of each against OpenCV's VP8 on identical frames).
   is what keeps the static stage cheap (about half the size of ``superfast``, which turns
   it off). Against the previous ``veryfast``/``tune=animation``/``crf=23``: 1.6x the
   encoding speed, the same PSNR (39.8 dB), a file about 18 % larger. The loop filter is
-  off (``no-deblock``): it cost 0.3-0.5 ms of the encoder's 1.7-2.3 ms a frame and, on a
+  off (``no-deblock``): it cost 0.1-0.5 ms of the encoder's 1.7-2.4 ms a frame and, on a
   flat stage with anti-aliased lines, bought nothing measurable (PSNR 39.73 dB against
   39.76, the same size within 0.3 %). One thread per encoder, since a render worker is
   one process per core.
@@ -53,7 +53,7 @@ speed, size and PSNR of each against OpenCV's VP8 on identical frames).
   VP8 (1.38x); the MP4 alone 2.53 ms against 2.71. On the empty stage (no figure at all)
   x264 still costs about 1.1 ms a frame and libvpx's VP9 about 1.0 (the lookahead, the
   skip decisions, the reference frames' filtering and borders): with the figure's own
-  cost (H.264 about 0.5-0.8 ms more, VP9 about 1.0-1.4) and drawing (0.4), MP4 + VP9
+  cost (H.264 about 0.7-1.0 ms more, VP9 about 1.0-1.5) and drawing (0.4), MP4 + VP9
   needs about 4 ms even on an idle core, over the 3.33 ms of 300 frames/s. With VP8 as
   the WebM (about 1.6x the VP9 file at the same PSNR) the pair took 3.70 ms under that
   load (270 frames/CPU-s); it was not measured on an idle core.
