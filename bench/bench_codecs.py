@@ -27,7 +27,8 @@ Printed, all in the same run (the machine is shared: compare within a run, never
 * with ``--sweep``, every option set tried for each codec (:data:`SWEEP`), against the
   previous settings in the same run.
 
-Run: ``.venv/bin/python bench/bench_codecs.py [--seconds 10] [--repeat 3] [--sweep]``. Exits 0.
+Run: ``.venv/bin/python bench/bench_codecs.py [--seconds 10] [--repeat 3] [--pipeline-repeat N]
+[--sweep]``. Exits 0.
 """
 
 from __future__ import annotations
@@ -153,15 +154,19 @@ SWEEP = {
 }
 
 
-def _best_cpu(tasks: dict, repeat: int) -> dict:
+def _best_cpu(tasks: dict, repeat: int, samples: dict | None = None) -> dict:
     """Best CPU seconds of each task over ``repeat`` rounds, the tasks interleaved in each
-    round (other jobs on the machine then disturb every task alike)."""
+    round (other jobs on the machine then disturb every task alike); ``samples``, if
+    given, receives every round's seconds per task."""
     best = dict.fromkeys(tasks, np.inf)
     for _ in range(repeat):
         for name, fn in tasks.items():
             start = time.process_time()
             fn()
-            best[name] = min(best[name], time.process_time() - start)
+            seconds = time.process_time() - start
+            best[name] = min(best[name], seconds)
+            if samples is not None:
+                samples.setdefault(name, []).append(seconds)
     return best
 
 
@@ -242,6 +247,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seconds", type=float, default=10.0, help="clip length (10)")
     parser.add_argument("--repeat", type=int, default=3, help="rounds, best kept (3)")
     parser.add_argument("--sweep", action="store_true", help="also every option set of SWEEP")
+    parser.add_argument(
+        "--pipeline-repeat",
+        type=int,
+        default=None,
+        help="rounds of the render + encode section (default --repeat; more under load)",
+    )
     args = parser.parse_args(argv)
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     cv2.setNumThreads(1)
@@ -366,6 +377,7 @@ def main(argv: list[str] | None = None) -> int:
 
             return run
 
+        rounds: dict[str, list[float]] = {}
         pipeline = _best_cpu(
             {
                 "draw + MP4 + WebM VP9, previous settings": draw_and_encode(
@@ -389,11 +401,17 @@ def main(argv: list[str] | None = None) -> int:
                 "render_stick, WebM VP9 alone": render("vp9", mp4=False),
                 "render_stick, WebM VP8 alone": render("vp8", mp4=False),
             },
-            args.repeat,
+            args.pipeline_repeat or args.repeat,
+            rounds,
         )
         print(f"\nrender + encode both renditions (target >= 300 frames/CPU-s), load {_load()}")
+        print(f"  {'(best of the rounds; the median in brackets)':<44}")
         for label, seconds in pipeline.items():
-            print(f"  {label:<44} {n / seconds:>8,.0f} frames/CPU-s {seconds / n * 1e3:>6.2f} ms/frame")
+            median = float(np.median(rounds[label]))
+            print(
+                f"  {label:<44} {n / seconds:>8,.0f} frames/CPU-s {seconds / n * 1e3:>6.2f} ms/frame "
+                f"({n / median:,.0f}, {median / n * 1e3:.2f})"
+            )
         for webm, split in splits.items():
             total = pipeline[
                 f"render_stick, MP4 + WebM {webm.upper()}" + (" (default)" if webm == "vp9" else "")
