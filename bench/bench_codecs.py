@@ -5,12 +5,12 @@ figure at 640x480 and 30 fps and kept in memory, so every encoder gets the same 
 Printed, all in the same run (the machine is shared: compare within a run, never across):
 
 * per codec, the previous settings (:data:`BASELINE`, the baseline), those of commit c4d0c56
-  where they differ (:data:`BEFORE`: H.264 with its loop filter, VP8 without the encode
-  breakout) and the current ones (:data:`synthesis.codecs.CODECS`): encode frames per CPU
-  second (one encoder thread, the frames fed through :func:`synthesis.codecs.open_encoders`,
-  BGR to I420 included), file size, and PSNR (dB, BGR, the mean and the worst frame) of the
-  file decoded by PyAV against the drawn frames; OpenCV's ``VideoWriter`` VP8 (the encoder
-  before PyAV) as a further reference;
+  where they differ (:data:`BEFORE`: VP8 without the encode breakout) and the current
+  ones (:data:`synthesis.codecs.CODECS`): encode frames per CPU second (one encoder thread,
+  the frames fed through :func:`synthesis.codecs.open_encoders`, BGR to I420 included),
+  file size, and PSNR (dB, BGR, the mean and the worst frame) of the file decoded by PyAV
+  against the drawn frames; OpenCV's ``VideoWriter`` VP8 (the encoder before PyAV) as a
+  further reference;
 * each encoder's floor: the same number of frames of the empty stage (the floor without a
   figure), what the library costs a frame whatever is drawn;
 * the frame feed (BGR to I420 into an encoder frame) as it was (fresh arrays per frame), with
@@ -75,13 +75,10 @@ BASELINE = {
     ),
 }
 
-# The settings of commit c4d0c56 where the current ones differ: x264 with its loop filter,
-# VP8 without the encode breakout (``static-thresh``); VP9 is unchanged.
+# The settings of commit c4d0c56 where the current ones differ: VP8 without the encode
+# breakout (``static-thresh``); H.264 and VP9 are unchanged.
 BEFORE = {
-    "h264": dataclasses.replace(
-        CODECS["h264"],
-        options={**CODECS["h264"].options, "x264-params": "bframes=0:subme=1:me=dia:rc-lookahead=5"},
-    ),
+    "h264": CODECS["h264"],
     "vp9": CODECS["vp9"],
     "vp8": dataclasses.replace(
         CODECS["vp8"], options={k: v for k, v in CODECS["vp8"].options.items() if k != "static-thresh"}
@@ -114,6 +111,10 @@ SWEEP = {
             _with("h264", crf="22", tune=None, **{"x264-params": _VF5}),
         ),
         ("veryfast zerolatency", _with("h264", tune="zerolatency")),
+        (
+            "veryfast bf=0 subme=1 me=dia la=5 crf=21 no-deblock",
+            _with("h264", crf="21", tune=None, **{"x264-params": _VF5 + ":no-deblock=1"}),
+        ),
         ("superfast", _with("h264", preset="superfast", tune=None)),
         ("superfast zerolatency", _with("h264", preset="superfast", tune="zerolatency")),
         ("superfast mbtree la=10 bf=0", _with("h264", preset="superfast", tune=None, **{"x264-params": _SF})),

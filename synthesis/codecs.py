@@ -19,11 +19,11 @@ speed, size and PSNR of each against OpenCV's VP8 on identical frames).
   and the hexagon search buy about nothing, while MB-tree, which the lookahead feeds,
   is what keeps the static stage cheap (about half the size of ``superfast``, which turns
   it off). Against the previous ``veryfast``/``tune=animation``/``crf=23``: 1.6x the
-  encoding speed, the same PSNR (39.8 dB), a file about 18 % larger. The loop filter is
-  off (``no-deblock``): it cost 0.1-0.5 ms of the encoder's 1.7-2.4 ms a frame and, on a
-  flat stage with anti-aliased lines, bought nothing measurable (PSNR 39.73 dB against
-  39.76, the same size within 0.3 %). One thread per encoder, since a render worker is
-  one process per core.
+  encoding speed, the same PSNR (39.8 dB), a file about 18 % larger. The loop filter
+  stays on: turning it off (``no-deblock``) looked 0.1-0.5 ms faster a frame under load
+  and was not, within 0.1 ms of 1.8-2.6, in alternated runs on a quiet core (order
+  reversed, best of 10). One thread per encoder, since a render worker is one process
+  per core.
 * **WebM**, VP9 by default (``deadline=realtime``, speed 9, constant quality ``crf=32``,
   ``lag-in-frames=0``): on these clips about 40 % smaller than VP8 at the same PSNR.
   Speed 9 is set with FFmpeg's ``speed`` alias of ``cpu-used``, whose own range stops at 8
@@ -48,9 +48,9 @@ speed, size and PSNR of each against OpenCV's VP8 on identical frames).
   about a fifth of the frame).
 * Speed (``bench/bench_codecs.py``, one core; the shared 2-core machine under load 8 to 9,
   so every figure is against its same-run baseline): drawing and encoding both renditions
-  (alternated runs, best of 6) took 4.77 ms a frame against 5.14 with commit c4d0c56's
-  settings and whole-frame colour conversion (1.08x), and 3.70 ms against 5.09 with WebM
-  VP8 (1.38x); the MP4 alone 2.53 ms against 2.71. On the empty stage (no figure at all)
+  with WebM VP8 took 3.70 ms a frame against 5.09 with commit c4d0c56's settings and
+  whole-frame colour conversion (alternated runs, best of 6: 1.38x); MP4 + VP9 gained only
+  the colour conversion's 0.05-0.1 ms (VP9 and x264 unchanged). On the empty stage (no figure at all)
   x264 still costs about 1.1 ms a frame and libvpx's VP9 about 1.0 (the lookahead, the
   skip decisions, the reference frames' filtering and borders): with the figure's own
   cost (H.264 about 0.7-1.0 ms more, VP9 about 1.0-1.5) and drawing (0.4), MP4 + VP9
@@ -108,7 +108,7 @@ CODECS = {
         options={
             "preset": "veryfast",
             "crf": "21",
-            "x264-params": "bframes=0:subme=1:me=dia:rc-lookahead=5:no-deblock=1",
+            "x264-params": "bframes=0:subme=1:me=dia:rc-lookahead=5",
             "profile": "main",
             "level": "3.1",
         },

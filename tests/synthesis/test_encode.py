@@ -97,7 +97,7 @@ def _psnr(a: list[np.ndarray], b: list[np.ndarray]) -> float:
 def test_mp4_and_webm_decode_to_the_rendered_frames(tmp_path, webm_codec):
     """Both renditions of a real stick-figure clip: codec, profile, pixel format, size,
     frame count, ``+faststart``, checksum, and the content within a PSNR bound, frame by
-    frame (VP8's encode breakout and x264 without its loop filter keep every frame)."""
+    frame (VP8's encode breakout keeps every frame)."""
     import hashlib
 
     from synthesis.camera import Camera
