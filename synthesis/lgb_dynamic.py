@@ -60,6 +60,23 @@ trajectories' own):
   13-20); not kept. Nor were a block of 0.6 s (16), neighbourhoods of 5-15 at 30 fps (18)
   or a pull over 0.3 s (23 at 30,000 frames, but 7 instead of 8 of 20 and two KS misses at
   6,000): none is better on more than one length or seed.
+* **Recordings kept whole** (third pass): every recording played from its first to its
+  last frame, then an ``L``-frame transition from its last frame to the next recording's
+  first that replaces none of their frames -- a quintic Hermite curve matching position
+  and velocity (the mean of three differences) at both joins, or the minimum-jerk blend
+  between the two held poses. The path walk alone improves (speed met on 33 of 40 against
+  26, the Bandai ratios 0.6-1.1x), but its still share overshoots (met on 14 against 32:
+  the slow joins between held poses add still frames) and the chain does worse: 6 of 40
+  pairs at 30,000 frames, seed 11, against 18 in the same run (speed 19, acceleration 23,
+  still 15 against 29, 31, 28; KS and novelty unchanged at 40); 6, 8, 5 against 18, 14,
+  14 at 6,000 frames, seeds 11-13. Likely cause, not isolated: the held poses, now all in
+  the observations, form dense regions the neighbourhood draw dwells in (Bandai ``angry``
+  head still 0.39 against the input's 0.23), and the draw's occupancy of the recordings
+  moves further from their share of frames (demo ``stress`` lower body: 0.38 of the draws
+  on one recording holding 0.16 of the frames, the output's speed 7.7x the input's and
+  that of its draws within 2 %: occupancy again, not emission). Variants at 30,000
+  frames: held-pose blends 1 of 40, transitions of 0.5 s 4, of 0.8 s 5, velocity and
+  acceleration matched 5. Not kept: the paper's cross-fades stay for both methods.
 
 The algorithm, per process (departures from the paper's step list in :mod:`synthesis.lgb`
 marked *[dep]*):

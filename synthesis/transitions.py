@@ -31,6 +31,10 @@ sequence can follow any other. :class:`ClosedTrajectories` stores it as unique `
 plus ``paths`` (index arrays of contiguous walks ``core_i -> T_ij -> core_j``) from which
 the LGB reads (state, successor) pairs.
 
+Keeping every recording whole instead (its last frame joined to the next one's first by
+``L`` new frames, none replaced) was tried for the dynamic LGB and not kept: it met fewer
+dynamics targets (figures in :mod:`synthesis.lgb_dynamic`).
+
 Written by hand because it is a few lines of numpy; no library builds motion-graph
 cross-fades on plain arrays.
 """
