@@ -16,6 +16,10 @@ closed by transitions, section 5.3), then it times, in CPU seconds of one core:
 * ``gen numba``: the same with the compiled loop (its candidate lists and fallbacks come
   from a grid of the states, :mod:`synthesis.lgb_grid`; skipped above ``--numba-max``
   frames);
+* ``dyn fit``, ``dyn gen``: the product's method (``resample``'s default,
+  :mod:`synthesis.lgb_dynamic`), fit of the four processes with resample's neighbourhoods
+  and ``--generate`` frames of each with the compiled loop (30 fps blocks and pull of the
+  demo's 200 fps, as :func:`synthesis.resample.resample_trajectories` sets them);
 * ``ik``: :func:`synthesis.ik.reconstruct_many` of every clip of the database (compiled)
   over ``--ik-workers`` processes (2), in **wall** seconds (the other phases are CPU
   seconds of this process; ``ik cpu`` adds the CPU seconds of the workers);
@@ -51,7 +55,7 @@ sys.path.insert(0, str(ROOT))
 
 FULL = 2_500_000
 ACTIONS = ("walk", "wave", "bow", "pick")
-PHASES = ("demo", "fit", "gen tree", "gen numba", "ik", "ik cpu")
+PHASES = ("demo", "fit", "gen tree", "gen numba", "dyn fit", "dyn gen", "ik", "ik cpu")
 
 
 def _database(n_frames: int):
@@ -76,7 +80,15 @@ def one(n_frames: int, n_generate: int, numba_max: int, ik_workers: int, ik_shar
     """Time every phase for a database of about ``n_frames`` frames."""
     from synthesis import ik
     from synthesis.lgb import lgb_fit, lgb_generate
-    from synthesis.resample import PROCESSES, emotion_trajectories, trajectory_features
+    from synthesis.lgb_dynamic import lgb_dynamic_fit, lgb_dynamic_generate
+    from synthesis.resample import (
+        BLOCK_SECONDS,
+        DYNAMIC_NEIGHBOURS,
+        PROCESSES,
+        PULL_SECONDS,
+        emotion_trajectories,
+        trajectory_features,
+    )
     from synthesis.transitions import close_trajectories, transition_frames
 
     ik.reconstruct(_database(1)[0][0])  # load the compiled kernels before timing
@@ -111,6 +123,27 @@ def one(n_frames: int, n_generate: int, numba_max: int, ik_workers: int, ik_shar
             )
         times[label] = time.process_time() - start
     del models
+    start = time.process_time()
+    dynamic = [
+        lgb_dynamic_fit(
+            closed.frames[:, p.columns],
+            closed.paths,
+            order=p.order,
+            k_min=DYNAMIC_NEIGHBOURS[0],
+            k_max=DYNAMIC_NEIGHBOURS[1],
+            rate_columns=p.rate_columns,
+        )
+        for p in PROCESSES
+    ]
+    times["dyn fit"] = time.process_time() - start
+    block, pull = max(1, round(BLOCK_SECONDS * 200.0)), -math.expm1(-1.0 / (PULL_SECONDS * 200.0))
+    start = time.process_time()
+    for process, model in zip(PROCESSES, dynamic, strict=True):
+        lgb_dynamic_generate(
+            model, n_generate, rng=1, block=block, pull=pull, observed_columns=process.observed_columns
+        )
+    times["dyn gen"] = time.process_time() - start
+    del dynamic
     step = max(1, round(1 / ik_share))
     solved = motions[::step]
     scale = total / sum(m.n_frames for m in solved)

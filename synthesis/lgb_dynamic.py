@@ -119,7 +119,13 @@ from synthesis.lgb_checks import _check_fit, _check_int, _walk_arguments
 from synthesis.lgb_index import global_radius, unique_rows
 from synthesis.lgb_search import brute_force_query
 
-__all__ = ["METHODS_TEXT", "DynamicModel", "lgb_dynamic_fit", "lgb_dynamic_generate"]
+__all__ = ["DYNAMIC_RADIUS_SAMPLE", "METHODS_TEXT", "DynamicModel", "lgb_dynamic_fit", "lgb_dynamic_generate"]
+
+# States whose neighbour distance gives the global radius, at most: every state of an
+# emotion of the demo actor (8,400 at 200 fps) or of the shared capture, a seeded sample
+# of a larger database (the paper's: 2.5 M states, about 500,000 an emotion), where the
+# exact distances of every state took most of the fit (lgb_dynamic_fit's docstring).
+DYNAMIC_RADIUS_SAMPLE = 20_000
 
 # What a report's methods paragraph says of re-sampled stimuli made by this module.
 METHODS_TEXT = (
@@ -222,8 +228,13 @@ def lgb_dynamic_fit(
     radius_sample : int, optional
         Observed states whose ``(k_min + k_max) / 2``-th neighbour distance estimates the
         global radius ``r0`` when there are more (:mod:`synthesis.lgb_index`); default
-        every state. Not sampled by default, unlike :func:`synthesis.lgb.lgb_fit`: the
-        exact radius was most of the fit at 200 fps with the kd-tree (0.3-1.2 s per
+        :data:`DYNAMIC_RADIUS_SAMPLE`: every state up to 20,000 and, on larger databases,
+        a sample whose median lies within 1.6 percentiles of the exact one but for a
+        probability of 1e-4 (:func:`synthesis.lgb_index.radius_quantile_bound`). The
+        exact distances of every state grew as n^1.34 (2.2 CPU s for the four processes
+        at 26,804 frames, 48 s at 252,279; 13.7 s with a sample of 50,000, 94 % of it the
+        radius). More than :func:`synthesis.lgb.lgb_fit`'s
+        1,500: the exact radius was most of the fit at 200 fps with the kd-tree (0.3-1.2 s per
         process of 8,400 states, ``bench/bench_lgb.py``; 0.1 s with the compiled search of
         :mod:`synthesis.lgb_radius`), but a sample of 1,500 (1-5 % smaller a radius on that
         data) met the dynamics targets of ``bench/bench_lgb_dynamics.py`` on 36 instead of
@@ -267,7 +278,7 @@ def lgb_dynamic_fit(
     successors = frames[successor_frames]
     n_states = len(states)
     k_min, k_max = min(k_min, n_states), min(k_max, n_states)
-    sample = n_states if radius_sample is None else radius_sample  # r0 as synthesis.lgb.lgb_fit
+    sample = DYNAMIC_RADIUS_SAMPLE if radius_sample is None else radius_sample
     if backend not in ("numba", "numpy"):
         raise ValueError(f"`backend` must be 'numba' or 'numpy', got {backend!r}")
     search = "numba" if backend == "numba" else "kdtree"

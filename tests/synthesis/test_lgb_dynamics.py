@@ -20,7 +20,7 @@ from synthesis.dynamics import (
     dynamics_figures,
     meets_targets,
 )
-from synthesis.lgb_dynamic import lgb_dynamic_fit, lgb_dynamic_generate
+from synthesis.lgb_dynamic import DYNAMIC_RADIUS_SAMPLE, lgb_dynamic_fit, lgb_dynamic_generate
 from synthesis.lgb_index import RADIUS_SAMPLE, radius_quantile_bound
 from synthesis.trajectories import TARGETS, Trajectories
 
@@ -143,6 +143,26 @@ def test_branches_are_drawn_not_always_the_first() -> None:
     model = lgb_dynamic_fit(frames, paths, k_min=1, k_max=3)
     out = lgb_dynamic_generate(model, 4000, rng=0, block=500, backend="numpy").frames
     assert (out[:, 0] < -0.5).mean() > 0.2 and (out[:, 0] > 0.5).mean() > 0.2
+
+
+def test_radius_of_a_database_larger_than_the_default_sample_is_sampled() -> None:
+    """Above DYNAMIC_RADIUS_SAMPLE states (the paper's whole database) the default fit
+    takes the radius from a seeded sample of that size, within the Hoeffding band of the
+    exact median; below it (every emotion a study re-samples), from every state."""
+    from scipy.spatial import cKDTree
+
+    frames = np.cumsum(np.random.default_rng(6).normal(size=(DYNAMIC_RADIUS_SAMPLE + 6000, 2)), axis=0)
+    model = lgb_dynamic_fit(frames, k_min=5, k_max=20, backend="numpy")
+    assert model.n_states > DYNAMIC_RADIUS_SAMPLE
+    everyone = cKDTree(model.states).query(model.states, k=[12])[0][:, 0]  # (5 + 20) // 2
+    assert model.radius != np.median(everyone)  # not every state
+    bound = radius_quantile_bound(DYNAMIC_RADIUS_SAMPLE)
+    low, high = np.quantile(everyone, [0.5 - bound, 0.5 + bound])
+    assert low <= model.radius <= high
+    explicit = lgb_dynamic_fit(
+        frames, k_min=5, k_max=20, radius_sample=DYNAMIC_RADIUS_SAMPLE, backend="numpy"
+    )
+    assert explicit.radius == model.radius
 
 
 def test_radius_is_the_median_neighbour_distance_of_every_state_or_a_sample() -> None:
