@@ -77,6 +77,22 @@ trajectories' own):
   that of its draws within 2 %: occupancy again, not emission). Variants at 30,000
   frames: held-pose blends 1 of 40, transitions of 0.5 s 4, of 0.8 s 5, velocity and
   acceleration matched 5. Not kept: the paper's cross-fades stay for both methods.
+* **The k-nearest-neighbour bootstrap** of Lall & Sharma (1996) (fourth pass): a fixed
+  ``k`` nearest states, the lead drawn by rank with weights ``1/j`` instead of the
+  Gaussian kernel (the grid cell and the block as before), so that a state's chance of
+  being drawn no longer grows with the density around it. Over the observed states it
+  does that: the members' in-degree (``1/j``-weighted) varies by 10-20 % (coefficient of
+  variation, at most 1.6-2.0x the mean) and the in-degree-weighted median step speed is
+  the states' own within 10 % (Bandai ``normal``, demo ``relaxedness``). The chain still
+  misses, because it queries from *generated* states, not observed ones: Bandai
+  ``normal`` left hand, draws at 6.3 against the states' 15.7 (the kernel: 2.8; the
+  input 13.0). Met at 30,000 frames, seed 11, against 18 of 40 in the same run:
+  ``k = sqrt(S)`` 16, ``0.5 sqrt(S)`` 21, ``2 sqrt(S)`` 19, ``k`` = 5/10/20/50/100:
+  14/18/16/18/16 (KS 39 at 50, 100 and ``2 sqrt(S)``); at 6,000 frames, seeds 11-13,
+  against 18, 14, 14: ``0.5 sqrt(S)`` 13, 17, 16, ``sqrt(S)`` 13, 14, 13, ``k = 10``
+  14, 16, 15 -- within the seeds' spread, not kept. The closed trajectories also move the
+  states' own speed away from the input's (Bandai ``normal`` lower body 13.5 against
+  6.8, right hand 23.0 against 35.3), which no draw over them can undo.
 
 The algorithm, per process (departures from the paper's step list in :mod:`synthesis.lgb`
 marked *[dep]*):
