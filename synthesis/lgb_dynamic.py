@@ -90,9 +90,17 @@ trajectories' own):
   ``k = sqrt(S)`` 16, ``0.5 sqrt(S)`` 21, ``2 sqrt(S)`` 19, ``k`` = 5/10/20/50/100:
   14/18/16/18/16 (KS 39 at 50, 100 and ``2 sqrt(S)``); at 6,000 frames, seeds 11-13,
   against 18, 14, 14: ``0.5 sqrt(S)`` 13, 17, 16, ``sqrt(S)`` 13, 14, 13, ``k = 10``
-  14, 16, 15 -- within the seeds' spread, not kept. The closed trajectories also move the
-  states' own speed away from the input's (Bandai ``normal`` lower body 13.5 against
-  6.8, right hand 23.0 against 35.3), which no draw over them can undo.
+  14, 16, 15 -- within the seeds' spread. Queried from the lead's own observed state
+  instead (as Lall & Sharma's chain, whose state is always an observation; the kernel
+  draw so queried: 18): at 30,000 frames, seeds 11-13, against 18, 19, 19 for the
+  current draw, ``0.5 sqrt(S)`` 20, 22, 20 (speed 29, 29, 29 against 29, 26, 24;
+  acceleration 34-36 against 31-34; still 26, 27, 25 against 28, 29, 28; KS 39 once),
+  ``sqrt(S)`` 23, 18, 19, ``2 sqrt(S)`` 17 (seed 11); at 6,000 frames, seeds 11-13,
+  ``0.5 sqrt(S)`` 20, 14, 17 and ``sqrt(S)`` 13, 15, 18 against 18, 14, 14. One to three
+  pairs more, the speed and acceleration gained and the still share lost: not clearly
+  better, not kept. The closed trajectories also move the states' own speed away from
+  the input's (Bandai ``normal`` lower body 13.5 against 6.8, right hand 23.0 against
+  35.3), which no draw over them can undo.
 
 The algorithm, per process (departures from the paper's step list in :mod:`synthesis.lgb`
 marked *[dep]*):
