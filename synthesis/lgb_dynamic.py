@@ -34,73 +34,14 @@ demo actor's chain back to its first clip); and the neighbourhood floor ``k_min 
 reaches out of sparse (fast) regions into dense (slow) ones but not back, so the chain
 dwelt on slow motion (:data:`synthesis.resample.DYNAMIC_NEIGHBOURS` uses 5).
 
-What still misses (second pass on issue 11; ``bench/bench_lgb_dynamics.py``, 30,000 frames,
-seed 11: 18 of 40 process x input pairs meet every target, the speed 29, the acceleration
-31, the still share 28, the reversals, KS and novelty all 40) is *where* the chain dwells,
-not how it emits: the output's median speed is that of the observations it draws (the
-lead's recorded step) within 13 % on every Bandai process, and seeds 11-16 give the same
-ratios to 0.1 (e.g. ``normal`` left hand 0.23-0.31x, still 0.37-0.44 against 0.20), so it
-is a bias, not noise. Two sources, measured by walking the recorded paths alone
-(neighbourhoods of 1, branches drawn; the chain's occupancy is then the closed
-trajectories' own):
-
-* **The closed trajectories** (section 5.3) already miss on the demo actor and on Bandai
-  ``normal``: each recording's first and last ``L`` frames (1.25 s, 76 of the 86-247
-  frames of a Bandai recording) are replaced by cross-fades, one per visit instead of two
-  ends, and a fade between two different held poses drifts where the capture holds still.
-  The path walk: the demo's left hand 4.6-5.0x the capture's speed, its still share 0.22
-  against 0.42-0.46; Bandai ``normal`` right hand 0.43x. Shorter transitions (0.3-0.6 s)
-  made it worse (13 of 40 pairs at 0.6 s): the fades get abrupter.
-* **The neighbourhood draw** moves the rest (Bandai ``sad`` and ``happy``: the path walk
-  0.96-1.54x, the draws 0.5-1.8x), its kernel favouring states that lie in many
-  neighbourhoods. A draw re-weighted so that the walk along the paths stays stationary
-  (iterative proportional fitting of per-state weights, diffusion-maps style) reached the
-  path walk's share of recordings against transitions, but met 13-17 of 40 pairs (the
-  uniform share of states, or with transitions weighed as the recordings' two ends:
-  13-20); not kept. Nor were a block of 0.6 s (16), neighbourhoods of 5-15 at 30 fps (18)
-  or a pull over 0.3 s (23 at 30,000 frames, but 7 instead of 8 of 20 and two KS misses at
-  6,000): none is better on more than one length or seed.
-* **Recordings kept whole** (third pass): every recording played from its first to its
-  last frame, then an ``L``-frame transition from its last frame to the next recording's
-  first that replaces none of their frames -- a quintic Hermite curve matching position
-  and velocity (the mean of three differences) at both joins, or the minimum-jerk blend
-  between the two held poses. The path walk alone improves (speed met on 33 of 40 against
-  26, the Bandai ratios 0.6-1.1x), but its still share overshoots (met on 14 against 32:
-  the slow joins between held poses add still frames) and the chain does worse: 6 of 40
-  pairs at 30,000 frames, seed 11, against 18 in the same run (speed 19, acceleration 23,
-  still 15 against 29, 31, 28; KS and novelty unchanged at 40); 6, 8, 5 against 18, 14,
-  14 at 6,000 frames, seeds 11-13. Likely cause, not isolated: the held poses, now all in
-  the observations, form dense regions the neighbourhood draw dwells in (Bandai ``angry``
-  head still 0.39 against the input's 0.23), and the draw's occupancy of the recordings
-  moves further from their share of frames (demo ``stress`` lower body: 0.38 of the draws
-  on one recording holding 0.16 of the frames, the output's speed 7.7x the input's and
-  that of its draws within 2 %: occupancy again, not emission). Variants at 30,000
-  frames: held-pose blends 1 of 40, transitions of 0.5 s 4, of 0.8 s 5, velocity and
-  acceleration matched 5. Not kept: the paper's cross-fades stay for both methods.
-* **The k-nearest-neighbour bootstrap** of Lall & Sharma (1996) (fourth pass): a fixed
-  ``k`` nearest states, the lead drawn by rank with weights ``1/j`` instead of the
-  Gaussian kernel (the grid cell and the block as before), so that a state's chance of
-  being drawn no longer grows with the density around it. Over the observed states it
-  does that: the members' in-degree (``1/j``-weighted) varies by 10-20 % (coefficient of
-  variation, at most 1.6-2.0x the mean) and the in-degree-weighted median step speed is
-  the states' own within 10 % (Bandai ``normal``, demo ``relaxedness``). The chain still
-  misses, because it queries from *generated* states, not observed ones: Bandai
-  ``normal`` left hand, draws at 6.3 against the states' 15.7 (the kernel: 2.8; the
-  input 13.0). Met at 30,000 frames, seed 11, against 18 of 40 in the same run:
-  ``k = sqrt(S)`` 16, ``0.5 sqrt(S)`` 21, ``2 sqrt(S)`` 19, ``k`` = 5/10/20/50/100:
-  14/18/16/18/16 (KS 39 at 50, 100 and ``2 sqrt(S)``); at 6,000 frames, seeds 11-13,
-  against 18, 14, 14: ``0.5 sqrt(S)`` 13, 17, 16, ``sqrt(S)`` 13, 14, 13, ``k = 10``
-  14, 16, 15 -- within the seeds' spread. Queried from the lead's own observed state
-  instead (as Lall & Sharma's chain, whose state is always an observation; the kernel
-  draw so queried: 18): at 30,000 frames, seeds 11-13, against 18, 19, 19 for the
-  current draw, ``0.5 sqrt(S)`` 20, 22, 20 (speed 29, 29, 29 against 29, 26, 24;
-  acceleration 34-36 against 31-34; still 26, 27, 25 against 28, 29, 28; KS 39 once),
-  ``sqrt(S)`` 23, 18, 19, ``2 sqrt(S)`` 17 (seed 11); at 6,000 frames, seeds 11-13,
-  ``0.5 sqrt(S)`` 20, 14, 17 and ``sqrt(S)`` 13, 15, 18 against 18, 14, 14. One to three
-  pairs more, the speed and acceleration gained and the still share lost: not clearly
-  better, not kept. The closed trajectories also move the states' own speed away from
-  the input's (Bandai ``normal`` lower body 13.5 against 6.8, right hand 23.0 against
-  35.3), which no draw over them can undo.
+What still misses (issue 11; ``bench/bench_lgb_dynamics.py``, 30,000 frames, seed 11: 18
+of 40 process x input pairs meet every target, the speed 29, the acceleration 31, the
+still share 28, the reversals, KS and novelty all 40) is *where* the chain dwells, not
+how it emits: the output moves like the recorded steps it draws. Its measured causes (the
+closed trajectories of section 5.3, the neighbourhood draw's preference for dense
+regions) and four fixes tried and not kept (a re-weighted draw, recordings kept whole in
+the transitions, the k-nearest-neighbour bootstrap of Lall & Sharma, queried from the
+observations), each with its figures, are in ``synthesis/lgb_dynamic_findings.md``.
 
 The algorithm, per process (departures from the paper's step list in :mod:`synthesis.lgb`
 marked *[dep]*):

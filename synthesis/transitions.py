@@ -33,7 +33,7 @@ the LGB reads (state, successor) pairs.
 
 Keeping every recording whole instead (its last frame joined to the next one's first by
 ``L`` new frames, none replaced) was tried for the dynamic LGB and not kept: it met fewer
-dynamics targets (figures in :mod:`synthesis.lgb_dynamic`).
+dynamics targets (figures in ``synthesis/lgb_dynamic_findings.md``).
 
 Written by hand because it is a few lines of numpy; no library builds motion-graph
 cross-fades on plain arrays.
