@@ -47,7 +47,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from scipy.signal import butter, sosfiltfilt
 
-from synthesis.chains import body_model, standing_frame
+from synthesis.chains import rest_pose_is_standing, standing_frame
 from synthesis.ik import IKResult, solve_ik
 from synthesis.kinematics import local_transforms
 from synthesis.lgb import LgbResult, NeighbourSearch, lgb_fit, lgb_generate
@@ -400,10 +400,8 @@ def solve_ik_like(
     """
     skeleton = template.skeleton
     rotations = local_transforms(template)[0]
-    try:
-        body_model(skeleton, chain_map)
-        reference = None
-    except ValueError:
+    reference = None
+    if not rest_pose_is_standing(skeleton, chain_map):  # asked without building the model
         reference = rotations[standing_frame(skeleton, chain_map, rotations)]
     same = [  # the same joints in the same hierarchy: their local rotations compare
         local_transforms(m)[0]
