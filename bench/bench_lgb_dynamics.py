@@ -3,9 +3,10 @@
 For every emotion of the shared Bandai data (4 files at 30 fps each, when ``../shared``
 exists) and of the demo actor (its 4 actions at 200 fps, :mod:`synthesis.demo_actor`),
 generates ``--frames`` frames (default 30,000, the paper's length) with
-:func:`synthesis.resample.resample_trajectories` twice in the same run -- ``method=
-"dynamic"`` (:mod:`synthesis.lgb_dynamic`, the default) and ``method="paper"`` (section
-5.2.1 as written, the baseline) -- and prints per process (:mod:`synthesis.dynamics`):
+:func:`synthesis.resample.resample_trajectories` three times in the same run -- ``method=
+"walk"`` (:mod:`synthesis.lgb_walk`, the default), ``"dynamic"`` (:mod:`synthesis.lgb_dynamic`,
+the previous default) and ``"paper"`` (section 5.2.1 as written, the baseline) -- and
+prints per process (:mod:`synthesis.dynamics`):
 
 * ``speed`` and ``acc``: median effector speed and acceleration relative to the pelvis,
   as a multiple of the input's (targets 0.6-1.5x and 0.5-2x);
@@ -22,7 +23,8 @@ Then, after IK (:func:`synthesis.resample.solve_ik_like`) of the first ``--ik-se
 IK's frames per second and mean iterations against :func:`synthesis.ik.reconstruct` of
 the first input in the same run (wall time: other jobs on the machine inflate both).
 
-Run: ``.venv/bin/python bench/bench_lgb_dynamics.py [--frames 30000] [--ik-seconds 60]``.
+Run: ``.venv/bin/python bench/bench_lgb_dynamics.py [--frames 30000] [--ik-seconds 60]
+[--methods walk,dynamic,paper] [--seed 11]``.
 Exits 0.
 """
 
@@ -82,11 +84,14 @@ def main() -> int:
     parser.add_argument("--frames", type=int, default=30_000)
     # a long window: a 10 s one holds one or two actions, and its medians say which
     parser.add_argument("--ik-seconds", type=float, default=60.0)
+    parser.add_argument("--methods", default="walk,dynamic,paper")
+    parser.add_argument("--seed", type=int, default=SEED)
     args = parser.parse_args()
+    methods = args.methods.split(",")
     from synthesis.ik import reconstruct
 
     print(
-        f"LGB dynamics: {args.frames} frames per emotion, seed {SEED}; ratios to the input's"
+        f"LGB dynamics: {args.frames} frames per emotion, seed {args.seed}; ratios to the input's"
         " medians; rev/still shares input -> output; KS mean/max, novel share, longest"
         " copied run (s) against the input"
     )
@@ -94,7 +99,7 @@ def main() -> int:
         f"    {'method':<8} {'process':<10} {'speed':>6} {'acc':>7} {'rev':>13} {'still':>12}"
         f" {'KS':>10} {'novel':>5} {'run':>5} {'ok':>4}"
     )
-    totals = {"dynamic": 0, "paper": 0, "dynamic IK": 0, "paper IK": 0}
+    totals = {m: 0 for m in methods} | {f"{m} IK": 0 for m in methods}
     count = 0
     for label, motions in emotion_sets():
         inputs = emotion_trajectories(motions)
@@ -108,9 +113,9 @@ def main() -> int:
         print(f"\n{label} ({len(motions)} inputs, {fps:.0f} fps, body scale {scale:.1f})")
         print(header)
         count += len(PROCESSES)
-        for method in ("dynamic", "paper"):
+        for method in methods:
             start = time.perf_counter()
-            resampled = resample_trajectories(inputs, args.frames, rng=SEED, method=method)
+            resampled = resample_trajectories(inputs, args.frames, rng=args.seed, method=method)
             seconds = time.perf_counter() - start
             text, met = _row(method, inputs, resampled.trajectories, scale, resampled.report(inputs))
             totals[method] += met

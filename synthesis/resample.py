@@ -20,13 +20,17 @@ Section 5 of Carreno-Medrano, Gibet & Marteau (2018), end to end:
    since the first frame, which grows without bound in a walk and cannot be a Markov
    state. The root pose is rebuilt by integrating the drawn samples' displacements and
    yaw changes (:func:`integrate_root_motion`).
-   By default (``method="dynamic"``) the processes run the LGB of
-   :mod:`synthesis.lgb_dynamic` instead of section 5.2.1's: states with velocity,
-   increments instead of absolute successors, one draw per short block, the root's
-   height and tilt integrated from the drawn observation's increments, neighbourhoods of
-   5-100 (:data:`DYNAMIC_NEIGHBOURS`), and the elbow targets moved to the input's
-   forearm length from the hands. The paper's version jitters (issue 11: accelerations
-   4-25x the capture's at 30 fps, pelvis reversals on 55-65 % of the frames) and stays
+   By default (``method="walk"``) the processes run :mod:`synthesis.lgb_walk` instead of
+   section 5.2.1's LGB: recordings kept whole (no closed trajectories: a recording's end
+   joins the start of the one that lags most behind its share, by a 0.8 s minimum-jerk
+   ramp, :data:`JOIN_SECONDS`), states with velocity, one Metropolis-Hastings jump among
+   the 10 nearest observed states per short block so every observed state is visited
+   equally often, increments of the walked observation in between, the root's height and
+   tilt integrated from them, and the elbow targets moved to the input's forearm length
+   from the hands. ``method="dynamic"`` (:mod:`synthesis.lgb_dynamic`, the previous
+   default: the same state and increments, the kernel draw over the closed trajectories)
+   dwelt on the wrong states; the paper's version jitters (issue 11: accelerations 4-25x
+   the capture's at 30 fps, pelvis reversals on 55-65 % of the frames) and stays
    available as ``method="paper"``.
 4. **Inverse kinematics** (:func:`synthesis.ik.solve_ik`) turns the new trajectories into a
    full-body motion on the first input's skeleton.
@@ -52,6 +56,7 @@ from synthesis.ik import IKResult, solve_ik
 from synthesis.kinematics import local_transforms
 from synthesis.lgb import LgbResult, NeighbourSearch, lgb_fit, lgb_generate
 from synthesis.lgb_dynamic import lgb_dynamic_fit, lgb_dynamic_generate
+from synthesis.lgb_walk import WALK_NEIGHBOURS, lgb_walk_fit, lgb_walk_generate
 from synthesis.mapping import ChainMap, detect_chain_map
 from synthesis.novelty import novelty_report
 from synthesis.resample_features import (
@@ -64,6 +69,7 @@ from synthesis.resample_features import (
     integrate_root_motion,
     root_motion_features,
     trajectory_features,
+    whole_recordings,
 )
 from synthesis.skeleton import Motion
 from synthesis.trajectories import Trajectories
@@ -74,6 +80,7 @@ __all__ = [
     "window_trajectories",
     "BLOCK_SECONDS",
     "DYNAMIC_NEIGHBOURS",
+    "JOIN_SECONDS",
     "FEATURES",
     "METHODS",
     "NEIGHBOURS",
@@ -90,6 +97,7 @@ __all__ = [
     "resample_trajectories",
     "root_motion_features",
     "trajectory_features",
+    "whole_recordings",
 ]
 
 NEIGHBOURS = (50, 100)  # section 5.2.1: the neighbourhood holds 50 to 100 observations
@@ -99,13 +107,18 @@ NEIGHBOURS = (50, 100)  # section 5.2.1: the neighbourhood holds 50 to 100 obser
 # slow motion and ends up dwelling on the slow; on the Bandai data the output's median
 # speed rose from 0.3-0.6x to 0.5-0.9x the capture's on the slowest styles.
 DYNAMIC_NEIGHBOURS = (5, 100)
-METHODS = ("dynamic", "paper")
+METHODS = ("walk", "dynamic", "paper")
 # The dynamic LGB (synthesis.lgb_dynamic): one neighbourhood draw per block of this many
 # seconds, and the offset to the observations decaying with this time constant; chosen on
 # the Bandai data at 30 fps (bench/bench_lgb_dynamics.py), in seconds so 200 fps inputs
 # get the same time scales.
 BLOCK_SECONDS = 0.3
 PULL_SECONDS = 0.65
+# The walk (synthesis.lgb_walk): the gap where a recording's end continues into another's
+# start is ramped away over this long (bench_lgb_dynamics.py, 30,000 frames, seeds 11-13:
+# 31, 33, 30 of 40 pairs met every target, 0.5 s 28, 33, 29, 0.3 s 30 at seed 11; the
+# paper's cross-fades take 1.25 s but replace the recordings' own frames).
+JOIN_SECONDS = 0.8
 
 
 @dataclass(frozen=True, eq=False)
@@ -158,7 +171,7 @@ def _check_resample(
     n_frames: int,
     neighbours: tuple[int, int] | None,
     lowpass_hz: float | None,
-    method: str = "dynamic",
+    method: str = "walk",
 ) -> tuple[int, int]:
     if isinstance(n_frames, bool) or not isinstance(n_frames, int | np.integer) or n_frames < 1:
         raise ValueError(f"`n_frames` must be a positive integer, got {n_frames!r}")
@@ -176,7 +189,8 @@ def _check_resample(
     if not all(t.heading_invariant for t in trajectories):
         raise ValueError("`trajectories` must be heading invariant (heading_invariant=True)")
     if neighbours is None:
-        return DYNAMIC_NEIGHBOURS if method == "dynamic" else NEIGHBOURS
+        defaults = {"walk": (WALK_NEIGHBOURS, WALK_NEIGHBOURS), "dynamic": DYNAMIC_NEIGHBOURS}
+        return defaults.get(method, NEIGHBOURS)
     k_min, k_max = (int(k) for k in neighbours)
     if not 1 <= k_min <= k_max:
         raise ValueError(f"`neighbours` must be (k_min, k_max) with 1 <= k_min <= k_max, got {neighbours!r}")
@@ -193,7 +207,7 @@ def resample_trajectories(
     neighbour_search: NeighbourSearch = "cached",
     lowpass_hz: float | None = None,
     backend: str = "numba",
-    method: str = "dynamic",
+    method: str = "walk",
 ) -> ResampledTrajectories:
     """New trajectories of one emotion: closed trajectories, then the four LGB processes.
 
@@ -209,8 +223,10 @@ def resample_trajectories(
     transition_length : int, optional
         ``L`` in frames (default: 250 at 200 fps scaled, shortened to fit, section 5.3).
     neighbours : (int, int), optional
-        Neighbourhood size bounds ``(k_min, k_max)``; default :data:`DYNAMIC_NEIGHBOURS`
-        ``(5, 100)`` for ``method="dynamic"``, the paper's ``(50, 100)`` for ``"paper"``.
+        Neighbourhood size bounds ``(k_min, k_max)``; for ``method="walk"`` its ``k`` is
+        ``k_max`` (default :data:`synthesis.lgb_walk.WALK_NEIGHBOURS`, 10); default
+        :data:`DYNAMIC_NEIGHBOURS` ``(5, 100)`` for ``method="dynamic"``, the paper's
+        ``(50, 100)`` for ``"paper"``.
         The paper's data was at 200 fps, where 100 observations span about half a second
         of one pass; on small 30 fps sets fewer (e.g. ``(8, 15)``, the same time span)
         keep the spread of the positions better but copy more (see the report).
@@ -225,8 +241,14 @@ def resample_trajectories(
         ~0.3-0.5) while the movement itself lies below that.
     backend : {"numba", "numpy"}
         The LGB's generation loop: compiled, or the numpy reference; the same output.
-    method : {"dynamic", "paper"}
-        ``"dynamic"`` (default): :mod:`synthesis.lgb_dynamic`, the LGB on states with
+    method : {"walk", "dynamic", "paper"}
+        ``"walk"`` (default): :mod:`synthesis.lgb_walk`, the recordings kept whole and
+        walked with Metropolis-Hastings jumps between observed states every
+        :data:`BLOCK_SECONDS`, so the output occupies the observed states as the capture
+        does (the dynamics targets of issue 11 on 30-33 of the 40 process x input pairs
+        of ``bench/bench_lgb_dynamics.py``, against 16-18 for ``"dynamic"``); the
+        ``transition_length`` is unused (no closed trajectories).
+        ``"dynamic"``: :mod:`synthesis.lgb_dynamic`, the LGB on states with
         velocity, emitting increments over blocks of :data:`BLOCK_SECONDS` with the
         offset to the observations decaying over :data:`PULL_SECONDS`, the root's height
         and tilt integrated from the drawn observation's increments: the capture's
@@ -244,7 +266,10 @@ def resample_trajectories(
     if method not in METHODS:
         raise ValueError(f"`method` must be one of {METHODS}, got {method!r}")
     k_min, k_max = _check_resample(trajectories, n_frames, neighbours, lowpass_hz, method)
-    closed = close_emotion(trajectories, transition_length=transition_length)
+    if method == "walk":
+        closed = whole_recordings(trajectories)
+    else:
+        closed = close_emotion(trajectories, transition_length=transition_length)
     fps = trajectories[0].fps
     if not isinstance(rng, np.random.Generator):
         if rng is not None and (isinstance(rng, bool) or not isinstance(rng, int | np.integer)):
@@ -257,7 +282,20 @@ def resample_trajectories(
     block_frames, pull = max(1, round(BLOCK_SECONDS * fps)), -np.expm1(-1.0 / (PULL_SECONDS * fps))
     for process, stream in zip(PROCESSES, rng.spawn(len(PROCESSES)), strict=True):
         frames = closed.frames[:, process.columns]
-        if method == "dynamic":
+        if method == "walk":
+            walk = lgb_walk_fit(
+                frames, closed.paths, order=process.order, neighbours=k_max, rate_columns=process.rate_columns
+            )
+            result = lgb_walk_generate(
+                walk,
+                int(n_frames),
+                rng=stream,
+                block=block_frames,
+                pull=pull,
+                join=max(1, round(JOIN_SECONDS * fps)),
+                backend=backend,
+            )
+        elif method == "dynamic":
             dynamic = lgb_dynamic_fit(
                 frames,
                 closed.paths,
@@ -304,12 +342,12 @@ def resample_trajectories(
             if not block.startswith("root"):
                 targets[block] = result.frames[:, start : start + width]
             start += width
-    if method == "dynamic":
+    if method != "paper":
         _keep_forearms(targets, trajectories)
     # The root follows the observed samples the lower-body process drew (section 5.2.1).
     lower = results["lower_body"]
     drawn = closed.frames[lower.source][:, feature_columns(("root", "root_turn", "root_tilt"))]
-    if method == "dynamic":
+    if method != "paper":
         drawn = _dynamic_root(drawn, lower, closed, pull)
     positions, rotations, headings = integrate_root_motion(drawn)
     targets["pelvis"] = (positions - positions[0]) @ headings[0]
@@ -444,7 +482,7 @@ def resample_motions(
     transition_length: int | None = None,
     neighbours: tuple[int, int] | None = None,
     lowpass_hz: float | None = None,
-    method: str = "dynamic",
+    method: str = "walk",
     **ik_options,
 ) -> ResampledMotion:
     """Motions of one emotion in, a new motion of ``n_frames`` frames out (section 5-6).

@@ -37,6 +37,7 @@ __all__ = [
     "integrate_root_motion",
     "root_motion_features",
     "trajectory_features",
+    "whole_recordings",
 ]
 
 _UP = 1  # Y up: the frame of synthesis.trajectories
@@ -249,3 +250,20 @@ def close_emotion(
     return close_trajectories(
         [trajectory_features(t) for t in trajectories], transition_frames=transition_length
     )
+
+
+def whole_recordings(trajectories: Sequence[Trajectories]) -> ClosedTrajectories:
+    """The :func:`trajectory_features` of an emotion's recordings, each kept whole, one path
+    each and no transition (:mod:`synthesis.lgb_walk` joins them as it walks).
+
+    Returned as :class:`~synthesis.transitions.ClosedTrajectories` with no
+    ``transition_slices`` and ``transition_frames`` 0, so the novelty report reads it as
+    it reads closed trajectories.
+    """
+    if len(trajectories) == 0:
+        raise ValueError("`trajectories` must hold at least one Trajectories")
+    features = [trajectory_features(t) for t in trajectories]
+    ends = np.cumsum([len(f) for f in features])
+    slices = tuple(slice(int(e - len(f)), int(e)) for f, e in zip(features, ends, strict=True))
+    paths = tuple(np.arange(s.start, s.stop) for s in slices)
+    return ClosedTrajectories(np.concatenate(features), paths, slices, {}, 0)

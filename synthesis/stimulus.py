@@ -45,7 +45,7 @@ __all__ = [
     "resample_candidates",
 ]
 
-RESAMPLE_VERSION = "6"  # bump when the re-sampling changes, so keyed outputs are regenerated
+RESAMPLE_VERSION = "7"  # bump when the re-sampling changes, so keyed outputs are regenerated
 SOURCES = ("mocap", "ik", "resampled")
 
 

@@ -46,7 +46,7 @@ def stimuli_sentences(*, study: Study) -> list[str]:
     if not Clip.objects.filter(group__study=study, source=Clip.Source.RESAMPLED).exists():
         return []
     # Heavy (scipy): loaded by the worker that builds, not the web process.
-    from synthesis.lgb_dynamic import METHODS_TEXT
+    from synthesis.lgb_walk import METHODS_TEXT
 
     return [METHODS_TEXT]
 

@@ -6,9 +6,10 @@ inputs' trajectories are closed by transitions, re-sampled by the four LGB proce
 Options: ``--report R.json`` (LGB statistics per process: distribution, speed and
 acceleration distances to the input, share of new states, longest copied run; IK errors
 and timings), ``--trajectories-out T.npz`` (the generated trajectories),
-``--neighbours K_MIN K_MAX`` (neighbourhood size, default 5 100 for the dynamic LGB, 50 100
-for the paper's), ``--method dynamic|paper`` (default dynamic: :mod:`synthesis.lgb_dynamic`;
-paper: section 5.2.1 as written), ``--lowpass HZ`` (zero-phase low-pass of the generated
+``--neighbours K_MIN K_MAX`` (neighbourhood size, default 10 10 for the walk, which uses
+K_MAX, 5 100 for the dynamic LGB, 50 100 for the paper's), ``--method walk|dynamic|paper``
+(default walk: :mod:`synthesis.lgb_walk`; dynamic: :mod:`synthesis.lgb_dynamic`; paper:
+section 5.2.1 as written), ``--lowpass HZ`` (zero-phase low-pass of the generated
 targets, off by default).
 """
 
@@ -66,13 +67,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         nargs=2,
         metavar=("K_MIN", "K_MAX"),
         default=None,
-        help="neighbourhood size bounds (default 5 100 for --method dynamic, 50 100 for paper)",
+        help="neighbourhood size bounds (default 10 10 for walk, 5 100 for dynamic, 50 100 for paper)",
     )
     parser.add_argument(
         "--method",
-        choices=("dynamic", "paper"),
-        default="dynamic",
-        help="dynamic: the LGB with the capture's dynamics (default); paper: section 5.2.1 as written",
+        choices=("walk", "dynamic", "paper"),
+        default="walk",
+        help=(
+            "walk: the recordings walked with Metropolis-Hastings jumps between observed states, the "
+            "capture's occupancy and dynamics (default); dynamic: the LGB with velocity states over the "
+            "closed trajectories (the previous default); paper: section 5.2.1 as written"
+        ),
     )
     parser.add_argument(
         "--lowpass",

@@ -37,17 +37,18 @@ def test_the_cli_and_the_library_do_not_load_numba_or_pyav_until_used():
     assert out.stdout.strip() == "[]"
 
 
-# What a worker runs after ``compile-kernels``: both LGB methods through resample, with the
+# What a worker runs after ``compile-kernels``: the three LGB methods through resample, with the
 # argument types the pipeline passes; then each compiled LGB loop's numba statistics.
 _WORKER = """
 from synthesis.demo_actor import generate_clip
 from synthesis.resample import emotion_trajectories, resample_trajectories
 from synthesis.lgb_kernels import lgb_dynamic_compiled, lgb_generate_compiled
+from synthesis.lgb_walk_kernel import walk_compiled
 
 inputs = emotion_trajectories([generate_clip(a, "neutral", rng=0) for a in ("wave", "walk")])
-for method in ("dynamic", "paper"):
+for method in ("walk", "dynamic", "paper"):
     resample_trajectories(inputs, 300, rng=0, method=method)
-for kernel in (lgb_dynamic_compiled, lgb_generate_compiled):
+for kernel in (walk_compiled, lgb_dynamic_compiled, lgb_generate_compiled):
     print(kernel.__name__, len(kernel.stats.cache_hits), len(kernel.stats.cache_misses))
 """
 
@@ -62,4 +63,4 @@ def test_a_worker_after_compile_kernels_compiles_no_lgb_kernel(tmp_path):
     assert out.returncode == 0, out.stderr
     stats = {name: (int(hits), int(misses)) for name, hits, misses in map(str.split, out.stdout.splitlines())}
     # loaded from the cache (a hit), never compiled again in the worker (no miss)
-    assert stats == {"lgb_dynamic_compiled": (1, 0), "lgb_generate_compiled": (1, 0)}
+    assert stats == {"walk_compiled": (1, 0), "lgb_dynamic_compiled": (1, 0), "lgb_generate_compiled": (1, 0)}
