@@ -36,8 +36,14 @@ novelty) decays by ``pull`` per frame. The state is ``lgb_dynamic``'s, positions
 velocity, so a jump goes to a state moving the same way. *[dep: no grid cells, one
 member; the paper draws a cell of the neighbourhood and emits its barycentre]*
 
-Measured (``bench/bench_lgb_dynamics.py``, 30,000 frames, seed 11): see the README's
-table of issue 11. The loop below is the numpy reference; ``backend="numba"`` runs
+Measured (``bench/bench_lgb_dynamics.py``, 30,000 frames, seed 11, the three methods in
+one run): every dynamics target of issue 11 met on 31 of the 40 process x input pairs
+(after IK of 60 s: 21), against 16 (11) for :mod:`synthesis.lgb_dynamic` and 0 for the
+paper's; KS at most 0.10 per dimension (dynamic: 0.35), novel share 0.97-1.00, longest
+copied run 1.3 s. The misses left: still shares a few frames above the input's (a walk
+that occupies the states as the capture does has as many still frames, give or take the
+noise), and the demo actor's lower body 1.5-1.8x as fast (its actions start and end in
+different stances, and the joins move the feet between them). The loop below is the numpy reference; ``backend="numba"`` runs
 :func:`synthesis.lgb_walk_kernel.walk_compiled`, the same steps compiled, bit for bit.
 """
 
