@@ -204,7 +204,9 @@ def lgb_walk_fit(
     >>> model.n_states, model.path_starts.tolist(), model.neighbours.shape
     (396, [0, 198, 396], (396, 10))
     """
-    frames = np.asarray(frames, dtype=np.float64)
+    # C order: resample's column selection gives a Fortran-ordered array, and the compiled
+    # loop is cached for one layout (compile-kernels would warm the other)
+    frames = np.ascontiguousarray(frames, dtype=np.float64)
     if frames.ndim != 2 or not np.all(np.isfinite(frames)):
         raise ValueError(f"`frames` must be a finite (M, D) array, got shape {frames.shape}")
     order = _check_int("order", order, 1)

@@ -207,4 +207,6 @@ def test_the_report_says_how_re_sampled_stimuli_were_made(parts):
     assert stimuli_sentences(study=study) == []
     _resampled(parts)
     (sentence,) = stimuli_sentences(study=study)
-    assert "Local Grid Bootstrap" in sentence and "three departures from its section 5.2.1" in sentence
+    # the walk's departures from the paper's section 5.2.1, named (synthesis.lgb_walk)
+    assert "Local Grid Bootstrap" in sentence and "Metropolis-Hastings" in sentence
+    assert "recordings are kept whole" in sentence and "instead of the paper's cross-faded" in sentence

@@ -154,8 +154,11 @@ def test_lgb_output_is_new_on_real_data(bandai_lgb, style: str) -> None:
         # a third or more of the frames lie off every observed (or transition) frame by
         # more than a tenth of a typical frame-to-frame step ...
         assert report["novel_share"] > 0.3, name
-        # ... and nothing replays the data for even a third of a second (10 frames)
-        assert report["longest_copied_run"] <= 10, name
+        # ... and nothing replays the data for more than 1.5 s (45 frames; the issue's
+        # limit is 3 s). The walk (resample's default) follows recorded steps between
+        # jumps, so its copied runs are longer than the dynamic LGB's (up to 10 frames):
+        # 0.3-1.3 s at 30,000 frames (bench/bench_lgb_dynamics.py)
+        assert report["longest_copied_run"] <= 45, (name, report["longest_copied_run"])
 
 
 def test_lgb_output_keeps_the_statistics_of_its_emotion(bandai_lgb) -> None:

@@ -162,7 +162,7 @@ def test_cli_writes_motion_report_and_trajectories(bandai_dir: Path, tmp_path: P
     motion = read_bvh(out)
     assert motion.n_frames == 30 and motion.fps == pytest.approx(30.0, rel=1e-4)
     data = json.loads(report.read_text())
-    assert data["frames"] == 30 and data["seed"] == 7 and data["neighbours"] == [5, 100]
+    assert data["frames"] == 30 and data["seed"] == 7 and data["neighbours"] == [10, 10]
     assert set(data["processes"]) == {"head", "arm_r", "arm_l", "lower_body"}
     assert set(data["processes"]["head"]) >= {"ks", "novel_share", "longest_copied_run"}
     from synthesis.trajectories import Trajectories
