@@ -42,8 +42,11 @@ one run): every dynamics target of issue 11 met on 31 of the 40 process x input 
 paper's; KS at most 0.10 per dimension (dynamic: 0.35), novel share 0.97-1.00, longest
 copied run 1.3 s. The misses left: still shares a few frames above the input's (a walk
 that occupies the states as the capture does has as many still frames, give or take the
-noise), and the demo actor's lower body 1.5-1.8x as fast (its actions start and end in
-different stances, and the joins move the feet between them). The loop below is the numpy reference; ``backend="numba"`` runs
+noise), and the demo actor's lower body up to 2.7x as fast: its feet are planted on about
+a third of the frames and moving on the rest, so the median sits between the two modes
+and moves with a few points of still share (0.32 in the capture, 0.23 here: the offsets
+left by jumps slide the planted feet). The loop below is the numpy reference;
+``backend="numba"`` runs
 :func:`synthesis.lgb_walk_kernel.walk_compiled`, the same steps compiled, bit for bit.
 """
 
