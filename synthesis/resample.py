@@ -80,6 +80,7 @@ __all__ = [
     "window_trajectories",
     "BLOCK_SECONDS",
     "DYNAMIC_NEIGHBOURS",
+    "IK_SEGMENT_SECONDS",
     "JOIN_SECONDS",
     "FEATURES",
     "METHODS",
@@ -119,6 +120,11 @@ PULL_SECONDS = 0.65
 # 31, 33, 30 of 40 pairs met every target, 0.5 s 28, 33, 29, 0.3 s 30 at seed 11; the
 # paper's cross-fades take 1.25 s but replace the recordings' own frames).
 JOIN_SECONDS = 0.8
+# IK of generated targets (solve_ik_like): frames solved warm-started in runs of this long.
+# bench_lgb_dynamics' 60 s windows of the walk, same run: the demo actor's head acceleration
+# after IK 2.1-2.9x the capture's against 2.7-3.2x frame by frame, the IK 1.6x as fast
+# (median 4,197 against 2,591 frames/s under load); 0.25 and 0.5 s alike, Bandai unchanged.
+IK_SEGMENT_SECONDS = 1.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -435,6 +441,10 @@ def solve_ik_like(
     of motion (``habitual``, ``within_habit`` of :func:`synthesis.ik.solve_ik`), from
     ``template`` and the ``performer`` recordings on the same skeleton (e.g. every input
     of a re-sampling: the template alone, a walk, would cap a bow at a walk's trunk).
+    Each :data:`IK_SEGMENT_SECONDS` of frames is solved warm-started from the frame
+    before (``segment`` of :func:`synthesis.ik.solve_ik`) rather than every frame from its
+    closed-form guess: where independent processes ask for targets no posture meets,
+    per-frame solutions stop at different compromises, which showed as jitter.
     """
     skeleton = template.skeleton
     rotations = local_transforms(template)[0]
@@ -448,7 +458,13 @@ def solve_ik_like(
         and m.skeleton.names == skeleton.names
         and np.array_equal(m.skeleton.parents, skeleton.parents)
     ]
-    ik_options = {"habitual": np.concatenate([rotations, *same]), "within_habit": True, **ik_options}
+    segment = max(1, round(IK_SEGMENT_SECONDS / template.frame_time))
+    ik_options = {
+        "habitual": np.concatenate([rotations, *same]),
+        "within_habit": True,
+        "segment": segment,
+        **ik_options,
+    }
     return solve_ik(trajectories, skeleton, chain_map, reference=reference, **ik_options)
 
 
