@@ -82,6 +82,7 @@ __all__ = [
     "DYNAMIC_NEIGHBOURS",
     "IK_SEGMENT_SECONDS",
     "JOIN_SECONDS",
+    "ik_options_like",
     "FEATURES",
     "METHODS",
     "NEIGHBOURS",
@@ -425,26 +426,17 @@ class ResampledMotion:
     inputs: list[Trajectories] = field(repr=False)
 
 
-def solve_ik_like(
-    trajectories: Trajectories,
-    template: Motion,
-    chain_map: ChainMap,
-    *,
-    performer: Sequence[Motion] = (),
-    **ik_options,
-) -> IKResult:
-    """IK of new trajectories on ``template``'s skeleton.
+def ik_options_like(template: Motion, chain_map: ChainMap, performer: Sequence[Motion] = ()) -> dict:
+    """The :func:`synthesis.ik.solve_ik` options of :func:`solve_ik_like`, computed once.
 
     A skeleton whose rest pose is not standing (Bandai lays every bone along one axis)
-    takes its twist zeros from the template's most upright recorded frame. The torso's
-    prior pulls towards the performer's median spine curve and stays within their range
-    of motion (``habitual``, ``within_habit`` of :func:`synthesis.ik.solve_ik`), from
-    ``template`` and the ``performer`` recordings on the same skeleton (e.g. every input
-    of a re-sampling: the template alone, a walk, would cap a bow at a walk's trunk).
-    Each :data:`IK_SEGMENT_SECONDS` of frames is solved warm-started from the frame
-    before (``segment`` of :func:`synthesis.ik.solve_ik`) rather than every frame from its
-    closed-form guess: where independent processes ask for targets no posture meets,
-    per-frame solutions stop at different compromises, which showed as jitter.
+    takes its twist zeros (``reference``) from the template's most upright recorded
+    frame. The torso's prior pulls towards the performer's median spine curve and stays
+    within their range of motion (``habitual``, ``within_habit``), from ``template`` and
+    the ``performer`` recordings on the same skeleton (e.g. every input of a
+    re-sampling: the template alone, a walk, would cap a bow at a walk's trunk). Both
+    come from the recordings' local rotations, so a caller solving several windows of
+    one re-sampling (:func:`synthesis.stimulus.resample_candidates`) computes them once.
     """
     skeleton = template.skeleton
     rotations = local_transforms(template)[0]
@@ -458,14 +450,33 @@ def solve_ik_like(
         and m.skeleton.names == skeleton.names
         and np.array_equal(m.skeleton.parents, skeleton.parents)
     ]
-    segment = max(1, round(IK_SEGMENT_SECONDS / template.frame_time))
-    ik_options = {
-        "habitual": np.concatenate([rotations, *same]),
-        "within_habit": True,
-        "segment": segment,
-        **ik_options,
-    }
-    return solve_ik(trajectories, skeleton, chain_map, reference=reference, **ik_options)
+    return {"reference": reference, "habitual": np.concatenate([rotations, *same]), "within_habit": True}
+
+
+def solve_ik_like(
+    trajectories: Trajectories,
+    template: Motion,
+    chain_map: ChainMap,
+    *,
+    performer: Sequence[Motion] = (),
+    prepared: dict | None = None,
+    **ik_options,
+) -> IKResult:
+    """IK of new trajectories on ``template``'s skeleton, with :func:`ik_options_like`.
+
+    ``prepared``: what :func:`ik_options_like` returned for the same ``template``,
+    ``chain_map`` and ``performer``, to skip computing it again. Each
+    :data:`IK_SEGMENT_SECONDS` of frames (at the trajectories' own rate) is solved
+    warm-started from the frame before (``segment`` of :func:`synthesis.ik.solve_ik`)
+    rather than every frame from its closed-form guess: where independent processes ask
+    for targets no posture meets, per-frame solutions stop at different compromises,
+    which showed as jitter. ``ik_options`` override any of these.
+    """
+    if prepared is None:
+        prepared = ik_options_like(template, chain_map, performer)
+    segment = max(1, round(IK_SEGMENT_SECONDS / trajectories.frame_time))
+    options = {**prepared, "segment": segment, **ik_options}
+    return solve_ik(trajectories, template.skeleton, chain_map, **options)
 
 
 def window_trajectories(

@@ -252,6 +252,7 @@ def resample_candidates(
     from synthesis.mapping import detect_chain_map
     from synthesis.resample import (
         emotion_trajectories,
+        ik_options_like,
         resample_trajectories,
         solve_ik_like,
         window_trajectories,
@@ -272,9 +273,10 @@ def resample_candidates(
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     candidates = []
+    prepared = ik_options_like(motions[0], chain_maps[0], motions)  # once for every window
     for i, start in enumerate(starts):
         window = window_trajectories(long, int(start), length, step=step)
-        motion = solve_ik_like(window, motions[0], chain_maps[0], performer=motions).motion
+        motion = solve_ik_like(window, motions[0], chain_maps[0], prepared=prepared).motion
         name = f"candidate-{i:02d}.bvh"
         write_bvh(motion, out_dir / name)
         candidates.append(
