@@ -84,7 +84,15 @@ from synthesis.lgb_checks import _check_fit, _check_int, _walk_arguments
 from synthesis.lgb_index import global_radius, unique_rows
 from synthesis.lgb_search import brute_force_query
 
-__all__ = ["DYNAMIC_RADIUS_SAMPLE", "METHODS_TEXT", "DynamicModel", "lgb_dynamic_fit", "lgb_dynamic_generate"]
+__all__ = [
+    "DYNAMIC_RADIUS_SAMPLE",
+    "METHODS_TEXT",
+    "DynamicModel",
+    "level_columns",
+    "lgb_dynamic_fit",
+    "lgb_dynamic_generate",
+    "velocity_states",
+]
 
 # States whose neighbour distance gives the global radius, at most: every state of an
 # emotion of the demo actor (8,400 at 200 fps) or of the shared capture, a seeded sample
@@ -221,11 +229,7 @@ def lgb_dynamic_fit(
     frames, paths, order = _check_fit(frames, paths, order, k_min, k_max)
     if not (np.isfinite(velocity_weight) and velocity_weight >= 0):
         raise ValueError(f"`velocity_weight` must be a non-negative number, got {velocity_weight!r}")
-    n_dims = frames.shape[1]
-    rates = sorted({int(c) for c in rate_columns})
-    if rates and (rates[0] < 0 or rates[-1] >= n_dims):
-        raise ValueError(f"`rate_columns` must lie in [0, {n_dims}), got {list(rate_columns)}")
-    level = np.array([c for c in range(n_dims) if c not in rates], dtype=np.int64)
+    level = level_columns(frames.shape[1], rate_columns)
     q = max(order, 2)
     rows = [sliding_window_view(path, q + 1) for path in paths if path.size > q]
     if not rows:
@@ -233,13 +237,8 @@ def lgb_dynamic_fit(
     windows, _ = unique_rows(np.concatenate(rows, axis=0))  # np.unique's rows and order
     state_frames = np.ascontiguousarray(windows[:, -2::-1])  # newest first
     successor_frames = windows[:, -1]
-    newest, before = frames[state_frames[:, 0]], frames[state_frames[:, 1]]
-    velocity = (newest - before)[:, level]
-    spread = float(np.sqrt(np.mean((frames[:, level] - frames[:, level].mean(axis=0)) ** 2)))
-    rms = float(np.sqrt(np.mean(velocity**2))) if level.size else 0.0
-    scale = velocity_weight * spread / rms if rms > 0 else 0.0
-    positions = frames[state_frames[:, :order]].reshape(len(windows), -1)
-    states = np.ascontiguousarray(np.column_stack([positions, scale * velocity]))
+    states, scale = velocity_states(frames, state_frames, level, order, velocity_weight)
+    newest = frames[state_frames[:, 0]]
     successors = frames[successor_frames]
     n_states = len(states)
     k_min, k_max = min(k_min, n_states), min(k_max, n_states)
@@ -263,6 +262,35 @@ def lgb_dynamic_fit(
         radius=radius,
         velocity_scale=scale,
     )
+
+
+def level_columns(n_dims: int, rate_columns: Sequence[int]) -> np.ndarray:
+    """The columns of ``n_dims`` that are not ``rate_columns`` (checked), as int64."""
+    rates = sorted({int(c) for c in rate_columns})
+    if rates and (rates[0] < 0 or rates[-1] >= n_dims):
+        raise ValueError(f"`rate_columns` must lie in [0, {n_dims}), got {list(rate_columns)}")
+    return np.array([c for c in range(n_dims) if c not in rates], dtype=np.int64)
+
+
+def velocity_states(
+    frames: np.ndarray,
+    state_frames: np.ndarray,
+    level: np.ndarray,
+    order: int,
+    velocity_weight: float,
+) -> tuple[np.ndarray, float]:
+    """States ``(X_i, ..., X_{i-p+1}, c V_i)`` (S, p D + L) of the rows ``state_frames``
+    (S, q, newest first) and ``c`` (see :class:`DynamicModel`)."""
+    velocity = (frames[state_frames[:, 0]] - frames[state_frames[:, 1]])[:, level]
+    spread = (
+        float(np.sqrt(np.mean((frames[:, level] - frames[:, level].mean(axis=0)) ** 2)))
+        if level.size
+        else 0.0
+    )
+    rms = float(np.sqrt(np.mean(velocity**2))) if level.size else 0.0
+    scale = velocity_weight * spread / rms if rms > 0 else 0.0
+    positions = frames[state_frames[:, :order]].reshape(len(state_frames), -1)
+    return np.ascontiguousarray(np.column_stack([positions, scale * velocity])), scale
 
 
 def _following(state_frames: np.ndarray, successor_frames: np.ndarray) -> dict[str, np.ndarray]:

@@ -60,6 +60,7 @@ from scipy.spatial import cKDTree
 
 from synthesis.lgb import LgbResult
 from synthesis.lgb_checks import _as_generator, _check_int
+from synthesis.lgb_dynamic import level_columns, velocity_states
 
 __all__ = [
     "METHODS_TEXT",
@@ -216,11 +217,7 @@ def lgb_walk_fit(
     neighbours = _check_int("neighbours", neighbours, 1)
     if not (np.isfinite(velocity_weight) and velocity_weight >= 0):
         raise ValueError(f"`velocity_weight` must be a non-negative number, got {velocity_weight!r}")
-    n_dims = frames.shape[1]
-    rates = sorted({int(c) for c in rate_columns})
-    if rates and (rates[0] < 0 or rates[-1] >= n_dims):
-        raise ValueError(f"`rate_columns` must lie in [0, {n_dims}), got {list(rate_columns)}")
-    level = np.array([c for c in range(n_dims) if c not in rates], dtype=np.int64)
+    level = level_columns(frames.shape[1], rate_columns)
     q = max(order, 2)
     windows = [
         np.lib.stride_tricks.sliding_window_view(p, q + 1) for p in _paths(frames, paths) if p.size > q
@@ -237,16 +234,7 @@ def lgb_walk_fit(
         raise ValueError("the paths hold a single state: nothing to jump to")
     next_state = np.arange(1, n_states + 1, dtype=np.int64)
     next_state[path_starts[1:] - 1] = -1
-    velocity = (frames[state_frames[:, 0]] - frames[state_frames[:, 1]])[:, level]
-    spread = (
-        float(np.sqrt(np.mean((frames[:, level] - frames[:, level].mean(axis=0)) ** 2)))
-        if level.size
-        else 0.0
-    )
-    rms = float(np.sqrt(np.mean(velocity**2))) if level.size else 0.0
-    scale = velocity_weight * spread / rms if rms > 0 else 0.0
-    positions = frames[state_frames[:, :order]].reshape(n_states, -1)
-    states = np.ascontiguousarray(np.column_stack([positions, scale * velocity]))
+    states, scale = velocity_states(frames, state_frames, level, order, velocity_weight)
     k = min(neighbours, n_states - 1)
     distances, rows = _nearest_others(states, k)
     bandwidth = distances[:, -1:]
