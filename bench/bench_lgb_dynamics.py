@@ -18,12 +18,14 @@ prints per process (:mod:`synthesis.dynamics`):
   copied stretch in seconds (:mod:`synthesis.novelty`);
 * ``ok``: every dynamics target met.
 
-Then, after IK (:func:`synthesis.resample.solve_ik_like`) of the first ``--ik-seconds``
-(60) of each output, the same figures on the trajectories of the IK's motion, and the
+Then, after IK (:func:`synthesis.resample.solve_ik_like`) of each whole output (or of its
+first ``--ik-seconds``: a 60 s window met the targets on 21 of the walk's 40 pairs against
+26 for the whole 30,000 frames, its own medians moving with the actions it holds), the
+same figures on the trajectories of the IK's motion, and the
 IK's frames per second and mean iterations against :func:`synthesis.ik.reconstruct` of
 the first input in the same run (wall time: other jobs on the machine inflate both).
 
-Run: ``.venv/bin/python bench/bench_lgb_dynamics.py [--frames 30000] [--ik-seconds 60]
+Run: ``.venv/bin/python bench/bench_lgb_dynamics.py [--frames 30000] [--ik-seconds S]
 [--methods walk,dynamic,paper] [--seed 11]``.
 Exits 0.
 """
@@ -82,8 +84,8 @@ def _row(label: str, inputs, output, scale, report=None) -> tuple[str, int]:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=30_000)
-    # a long window: a 10 s one holds one or two actions, and its medians say which
-    parser.add_argument("--ik-seconds", type=float, default=60.0)
+    # default the whole output: a window's medians say which actions it happens to hold
+    parser.add_argument("--ik-seconds", type=float, default=None)
     parser.add_argument("--methods", default="walk,dynamic,paper")
     parser.add_argument("--seed", type=int, default=SEED)
     args = parser.parse_args()
@@ -120,7 +122,11 @@ def main() -> int:
             text, met = _row(method, inputs, resampled.trajectories, scale, resampled.report(inputs))
             totals[method] += met
             print(text)
-            length = min(int(round(args.ik_seconds * fps)), args.frames)
+            length = (
+                args.frames
+                if args.ik_seconds is None
+                else min(int(round(args.ik_seconds * fps)), args.frames)
+            )
             window = window_trajectories(resampled.trajectories, 0, length)
             ik = solve_ik_like(window, motions[0], chain_map, performer=motions)
             after = extract_trajectories(ik.motion, chain_map, heading_invariant=True)
