@@ -16,10 +16,13 @@ closed by transitions, section 5.3), then it times, in CPU seconds of one core:
 * ``gen numba``: the same with the compiled loop (its candidate lists and fallbacks come
   from a grid of the states, :mod:`synthesis.lgb_grid`; skipped above ``--numba-max``
   frames);
-* ``dyn fit``, ``dyn gen``: the product's method (``resample``'s default,
-  :mod:`synthesis.lgb_dynamic`), fit of the four processes with resample's neighbourhoods
-  and ``--generate`` frames of each with the compiled loop (30 fps blocks and pull of the
-  demo's 200 fps, as :func:`synthesis.resample.resample_trajectories` sets them);
+* ``dyn fit``, ``dyn gen``: :mod:`synthesis.lgb_dynamic` (``resample``'s previous
+  default), fit of the four processes with resample's neighbourhoods and ``--generate``
+  frames of each with the compiled loop (the blocks and pull of the demo's 200 fps, as
+  :func:`synthesis.resample.resample_trajectories` sets them);
+* ``walk fit``, ``walk gen``: the product's method (:mod:`synthesis.lgb_walk`,
+  ``resample``'s default) on the four per-action sequences kept whole (no closed
+  trajectories), the same way;
 * ``ik``: :func:`synthesis.ik.reconstruct_many` of every clip of the database (compiled)
   over ``--ik-workers`` processes (2), in **wall** seconds (the other phases are CPU
   seconds of this process; ``ik cpu`` adds the CPU seconds of the workers);
@@ -55,7 +58,18 @@ sys.path.insert(0, str(ROOT))
 
 FULL = 2_500_000
 ACTIONS = ("walk", "wave", "bow", "pick")
-PHASES = ("demo", "fit", "gen tree", "gen numba", "dyn fit", "dyn gen", "ik", "ik cpu")
+PHASES = (
+    "demo",
+    "fit",
+    "gen tree",
+    "gen numba",
+    "dyn fit",
+    "dyn gen",
+    "walk fit",
+    "walk gen",
+    "ik",
+    "ik cpu",
+)
 
 
 def _database(n_frames: int):
@@ -81,9 +95,11 @@ def one(n_frames: int, n_generate: int, numba_max: int, ik_workers: int, ik_shar
     from synthesis import ik
     from synthesis.lgb import lgb_fit, lgb_generate
     from synthesis.lgb_dynamic import lgb_dynamic_fit, lgb_dynamic_generate
+    from synthesis.lgb_walk import lgb_walk_fit, lgb_walk_generate
     from synthesis.resample import (
         BLOCK_SECONDS,
         DYNAMIC_NEIGHBOURS,
+        JOIN_SECONDS,
         PROCESSES,
         PULL_SECONDS,
         emotion_trajectories,
@@ -144,6 +160,21 @@ def one(n_frames: int, n_generate: int, numba_max: int, ik_workers: int, ik_shar
         )
     times["dyn gen"] = time.process_time() - start
     del dynamic
+    frames = np.concatenate(per_action)
+    ends = np.cumsum([len(f) for f in per_action])
+    paths = [np.arange(e - len(f), e) for f, e in zip(per_action, ends, strict=True)]
+    start = time.process_time()
+    walks = [
+        lgb_walk_fit(frames[:, p.columns], paths, order=p.order, rate_columns=p.rate_columns)
+        for p in PROCESSES
+    ]
+    times["walk fit"] = time.process_time() - start
+    join = max(1, round(JOIN_SECONDS * 200.0))
+    start = time.process_time()
+    for model in walks:
+        lgb_walk_generate(model, n_generate, rng=1, block=block, pull=pull, join=join)
+    times["walk gen"] = time.process_time() - start
+    del walks, frames
     step = max(1, round(1 / ik_share))
     solved = motions[::step]
     scale = total / sum(m.n_frames for m in solved)

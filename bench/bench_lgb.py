@@ -84,7 +84,22 @@ def synthetic_emotion(
             sequences.append((amp * np.sin(2 * np.pi * freq * t[:, None, None] + phase)).sum(1))
         closed = close_trajectories(sequences, transition_frames=transition_frames(fps))
         out.append((closed.frames, list(closed.paths), order, observed))
+        WHOLE.setdefault(fps, []).append(_whole(sequences, order))
     return out
+
+
+# The same data as recordings kept whole (synthesis.lgb_walk), per frame rate: filled by
+# synthetic_emotion and bandai_emotion beside their closed trajectories.
+WHOLE: dict[float, list] = {}
+
+
+def _whole(sequences: list[np.ndarray], order: int) -> tuple[np.ndarray, list[np.ndarray], int]:
+    ends = np.cumsum([len(x) for x in sequences])
+    return (
+        np.concatenate(sequences),
+        [np.arange(e - len(x), e) for x, e in zip(sequences, ends, strict=True)],
+        order,
+    )
 
 
 def warm_up() -> float:
@@ -102,10 +117,13 @@ def bandai_emotion(style: str = "happy") -> list[tuple[np.ndarray, list[np.ndarr
     """One emotion of the Bandai set, through the resampling pipeline's own features."""
     from synthesis.bvh import read_bvh
     from synthesis.resample import PROCESSES as PIPELINE
-    from synthesis.resample import close_emotion, emotion_trajectories
+    from synthesis.resample import close_emotion, emotion_trajectories, whole_recordings
 
     motions = [read_bvh(path) for path in sorted(BANDAI.glob(f"*_{style}_*.bvh"))]
-    closed = close_emotion(emotion_trajectories(motions))
+    inputs = emotion_trajectories(motions)
+    closed = close_emotion(inputs)
+    whole = whole_recordings(inputs)
+    WHOLE[30.0] = [(whole.frames[:, p.columns], list(whole.paths), p.order) for p in PIPELINE]
     return [
         (closed.frames[:, p.columns], list(closed.paths), p.order, tuple(p.observed_columns))
         for p in PIPELINE
@@ -198,7 +216,7 @@ def run(name: str, data: list, n_frames: int) -> None:
 
 
 def run_dynamic(data: list, n_frames: int, fps: float) -> None:
-    """The product's method: resample's dynamic LGB with the pipeline's parameters."""
+    """resample's previous default method, the dynamic LGB, with the pipeline's parameters."""
     from synthesis.lgb_dynamic import lgb_dynamic_fit, lgb_dynamic_generate
     from synthesis.resample import BLOCK_SECONDS, DYNAMIC_NEIGHBOURS, PULL_SECONDS
     from synthesis.resample import PROCESSES as PIPELINE
@@ -230,7 +248,40 @@ def run_dynamic(data: list, n_frames: int, fps: float) -> None:
             generation[backend] += time.process_time() - start
         same &= _same(outputs["numba"], outputs["numpy"]) and radius["numba"] == radius["numpy"]
     print(
-        f"  dynamic LGB (resample's default method; blocks of {block} frames, neighbours {k_min}-{k_max}):"
+        f"  dynamic LGB (resample's previous default; blocks of {block} frames, neighbours {k_min}-{k_max}):"
+        f" fit + generation: compiled {fit['numba']:.2f} + {generation['numba']:.2f}"
+        f" = {fit['numba'] + generation['numba']:.2f} s (target < 1 s), numpy reference"
+        f" {fit['numpy']:.2f} + {generation['numpy']:.2f} = {fit['numpy'] + generation['numpy']:.2f} s;"
+        f" comp = numpy {'yes' if same else 'NO'}"
+    )
+
+
+def run_walk(n_frames: int, fps: float) -> None:
+    """The product's method: resample's walk (synthesis.lgb_walk) with the pipeline's
+    parameters, on the same data with its recordings kept whole."""
+    from synthesis.lgb_walk import lgb_walk_fit, lgb_walk_generate
+    from synthesis.resample import BLOCK_SECONDS, JOIN_SECONDS, PULL_SECONDS
+    from synthesis.resample import PROCESSES as PIPELINE
+
+    block, pull = max(1, round(BLOCK_SECONDS * fps)), float(-np.expm1(-1.0 / (PULL_SECONDS * fps)))
+    join = max(1, round(JOIN_SECONDS * fps))
+    fit = {"numba": 0.0, "numpy": 0.0}
+    generation = dict(fit)
+    same = True
+    for (frames, paths, order), process in zip(WHOLE[fps], PIPELINE, strict=True):
+        outputs = {}
+        for backend in ("numba", "numpy"):
+            start = time.process_time()
+            model = lgb_walk_fit(frames, paths, order=order, rate_columns=process.rate_columns)
+            fit[backend] += time.process_time() - start
+            start = time.process_time()
+            outputs[backend] = lgb_walk_generate(
+                model, n_frames, rng=1, block=block, pull=pull, join=join, backend=backend
+            )
+            generation[backend] += time.process_time() - start
+        same &= _same(outputs["numba"], outputs["numpy"])
+    print(
+        f"  walk (resample's default method; jumps every {block} frames, joins of {join}):"
         f" fit + generation: compiled {fit['numba']:.2f} + {generation['numba']:.2f}"
         f" = {fit['numba'] + generation['numba']:.2f} s (target < 1 s), numpy reference"
         f" {fit['numpy']:.2f} + {generation['numpy']:.2f} = {fit['numpy'] + generation['numpy']:.2f} s;"
@@ -288,11 +339,13 @@ def main() -> int:
             data = bandai_emotion()
             run("Bandai 'happy' (4 files, 30 fps)", data, args.frames)
             run_dynamic(data, args.frames, 30.0)
+            run_walk(args.frames, 30.0)
         else:
             print(f"\n{BANDAI} absent: synthetic data only")
         data = synthetic_emotion()
         run("synthetic emotion (4 x 8 s at 200 fps)", data, args.frames)
         run_dynamic(data, args.frames, 200.0)
+        run_walk(args.frames, 200.0)
         if args.statistics and BANDAI.is_dir():
             statistics(args.frames, args.lowpass)
     return 0

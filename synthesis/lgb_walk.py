@@ -53,7 +53,7 @@ left by jumps slide the planted feet). The loop below is the numpy reference;
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -104,14 +104,14 @@ class WalkModel:
         The state following along its path, -1 at a path's last state.
     path_starts : int array of shape (P + 1,)
         States of path ``r`` are ``path_starts[r]:path_starts[r + 1]``.
-    neighbours : int array of shape (S, k)
-        Each state's ``k`` nearest other states, nearest first.
-    proposal : float array of shape (S, k)
-        ``q(i -> neighbours[i, m])``, each row summing to 1.
-    acceptance : float array of shape (S, k)
-        ``min(1, q(j -> i) / q(i -> j))`` for ``j = neighbours[i, m]`` (0 where ``i`` is
-        not among ``j``'s neighbours). Both are stored so the loops draw without ``exp``
-        or ``log``, whose last bit differs between numpy and numba.
+    k : int
+        Neighbours a jump is proposed among.
+    tree : scipy.spatial.cKDTree
+        Of ``states``. Neighbourhoods are found when a jump is proposed, from the walked
+        state and the proposed one only (:func:`jump_row`): a few hundred queries for
+        30,000 frames, where the neighbourhoods of every state took 113 CPU s per
+        process at the paper's 2.5 M frames. :func:`jump_table` gives all of them, for
+        inspection and tests on small models.
     level_columns : int array
         Columns emitted by increments (the others are rates, taken as observed).
     order : int
@@ -125,12 +125,12 @@ class WalkModel:
     successor_frames: np.ndarray
     next_state: np.ndarray
     path_starts: np.ndarray
-    neighbours: np.ndarray
-    proposal: np.ndarray
-    acceptance: np.ndarray
+    k: int
+    tree: cKDTree
     level_columns: np.ndarray
     order: int
     velocity_scale: float
+    rows_cache: dict = field(default_factory=dict, repr=False)
 
     @property
     def n_states(self) -> int:
@@ -151,28 +151,43 @@ def _paths(frames: np.ndarray, paths: Sequence[np.ndarray] | None) -> list[np.nd
     return out
 
 
-def _nearest_others(states: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
-    """Distances and rows (S, k) of each state's k nearest states other than itself."""
-    distances, rows = cKDTree(states).query(states, k + 1)
-    own = rows == np.arange(len(states))[:, None]
-    own[~own.any(axis=1), -1] = True  # a duplicate came first: drop the farthest instead
-    keep = ~own
-    return distances[keep].reshape(-1, k), rows[keep].reshape(-1, k)
+def jump_row(model: WalkModel, i: int) -> tuple[np.ndarray, np.ndarray]:
+    """State ``i``'s ``k`` nearest other states (nearest first) and ``q(i -> them)``.
 
-
-def _reverse(neighbours: np.ndarray, proposal: np.ndarray, chunk: int = 65_536) -> np.ndarray:
-    """``q(j -> i)`` for each ``j = neighbours[i, m]`` (0 if i is not among j's neighbours)."""
-    n, k = neighbours.shape
-    out = np.zeros((n, k))
-    for lo in range(0, n, chunk):
-        rows = np.arange(lo, min(lo + chunk, n))
-        theirs = neighbours[neighbours[rows]]  # (c, k, k): the neighbours of my neighbours
-        hit = theirs == rows[:, None, None]
-        found = hit.any(axis=2)
-        where = hit.argmax(axis=2)
-        back = proposal[neighbours[rows], where]
-        out[rows] = np.where(found, back, 0.0)
+    The paper's Gaussian kernel of bandwidth the ``k``-th distance, normalised over the
+    ``k``. Cached on the model: the walk asks again for states it revisits.
+    """
+    cached = model.rows_cache.get(i)
+    if cached is not None:
+        return cached
+    distances, rows = model.tree.query(model.states[i], model.k + 1)
+    own = rows == i
+    drop = int(np.argmax(own)) if own.any() else model.k  # a duplicate came first: the farthest
+    keep = np.arange(model.k + 1) != drop
+    distances, rows = distances[keep], rows[keep].astype(np.int64)
+    bandwidth = distances[-1] if distances[-1] > 0 else 1.0
+    weights = np.exp(-0.5 * (distances / bandwidth) ** 2)
+    out = (rows, weights / weights.sum())
+    model.rows_cache[i] = out
     return out
+
+
+def acceptance(model: WalkModel, i: int, m: int) -> float:
+    """Metropolis-Hastings acceptance of the jump from ``i`` to its ``m``-th neighbour
+    ``j``: ``min(1, q(j -> i) / q(i -> j))``, 0 when ``i`` is not among ``j``'s."""
+    rows, proposal = jump_row(model, i)
+    theirs, back = jump_row(model, int(rows[m]))
+    hit = np.flatnonzero(theirs == i)
+    return min(1.0, float(back[hit[0]]) / float(proposal[m])) if hit.size else 0.0
+
+
+def jump_table(model: WalkModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every state's neighbours (S, k), proposal ``q`` (S, k) and acceptance (S, k), by
+    :func:`jump_row` and :func:`acceptance` (for tests and inspection of small models)."""
+    rows = np.array([jump_row(model, i)[0] for i in range(model.n_states)])
+    proposal = np.array([jump_row(model, i)[1] for i in range(model.n_states)])
+    accept = np.array([[acceptance(model, i, m) for m in range(model.k)] for i in range(model.n_states)])
+    return rows, proposal, accept
 
 
 def lgb_walk_fit(
@@ -205,8 +220,8 @@ def lgb_walk_fit(
     --------
     >>> t = np.linspace(0, 8 * np.pi, 400)
     >>> model = lgb_walk_fit(np.c_[np.cos(t), np.sin(t)], [np.arange(200), np.arange(200, 400)])
-    >>> model.n_states, model.path_starts.tolist(), model.neighbours.shape
-    (396, [0, 198, 396], (396, 10))
+    >>> model.n_states, model.path_starts.tolist(), jump_row(model, 0)[0].shape
+    (396, [0, 198, 396], (10,))
     """
     # C order: resample's column selection gives a Fortran-ordered array, and the compiled
     # loop is cached for one layout (compile-kernels would warm the other)
@@ -235,11 +250,6 @@ def lgb_walk_fit(
     next_state = np.arange(1, n_states + 1, dtype=np.int64)
     next_state[path_starts[1:] - 1] = -1
     states, scale = velocity_states(frames, state_frames, level, order, velocity_weight)
-    k = min(neighbours, n_states - 1)
-    distances, rows = _nearest_others(states, k)
-    bandwidth = distances[:, -1:]
-    weights = np.exp(-0.5 * (distances / np.where(bandwidth > 0, bandwidth, 1.0)) ** 2)
-    proposal = weights / weights.sum(axis=1, keepdims=True)
     return WalkModel(
         frames=frames,
         states=states,
@@ -247,9 +257,8 @@ def lgb_walk_fit(
         successor_frames=successor_frames,
         next_state=next_state,
         path_starts=path_starts,
-        neighbours=np.ascontiguousarray(rows, dtype=np.int64),
-        proposal=np.ascontiguousarray(proposal),
-        acceptance=np.minimum(1.0, _reverse(rows, proposal) / proposal),
+        k=min(neighbours, n_states - 1),
+        tree=cKDTree(states),
         level_columns=level,
         order=order,
         velocity_scale=scale,
@@ -294,8 +303,10 @@ def lgb_walk_generate(
         Frames of the minimum-jerk ramp that removes the gap where one recording's end
         continues into another's start.
     backend : {"numba", "numpy"}
-        :func:`synthesis.lgb_walk_kernel.walk_compiled` or the numpy reference; the same
-        output bit for bit.
+        Who runs the frames between two proposals:
+        :func:`synthesis.lgb_walk_kernel.walk_segment_compiled` or the numpy reference
+        :func:`_walk_segment`; the same output bit for bit. The proposals themselves
+        (:func:`jump_row`, :func:`acceptance`) are the same Python either way.
 
     Returns
     -------
@@ -320,88 +331,85 @@ def lgb_walk_generate(
         raise ValueError(f"`pull` must lie in (0, 1], got {pull!r}")
     if backend not in ("numba", "numpy"):
         raise ValueError(f"`backend` must be 'numba' or 'numpy', got {backend!r}")
+    if backend == "numba":
+        from synthesis.lgb_walk_kernel import walk_segment_compiled as segment  # heavy: loads numba
+    else:
+        segment = _walk_segment
     uniforms = _as_generator(rng).random((4, n_frames))
     start = min(int(uniforms[0, 0] * model.n_states), model.n_states - 1)
-    weights = join_weights(join)
-    is_rate = np.ones(model.frames.shape[1], dtype=bool)
+    order, n_dims = model.order, model.frames.shape[1]
+    is_rate = np.ones(n_dims, dtype=bool)
     is_rate[model.level_columns] = False
-    args = (
-        model.frames,
-        model.state_frames,
-        model.successor_frames,
-        model.next_state,
-        model.path_starts,
-        model.neighbours,
-        np.cumsum(model.proposal, axis=1),
-        model.acceptance,
-        is_rate,
-        weights,
-        uniforms,
-        start,
-        model.order,
-        block,
-        float(pull),
-    )
-    if backend == "numba":
-        from synthesis.lgb_walk_kernel import walk_compiled  # heavy: loads numba
-
-        frames, walked, proposed, rejected = walk_compiled(*args)
-    else:
-        frames, walked, proposed, rejected = _walk(*args)
-    order = model.order
+    n_out = max(n_frames - order, 0)
+    walk = _WalkState(n_out, n_dims, len(model.path_starts) - 1, start, block, join)
+    weights = join_weights(join)
+    fixed = (model.frames, model.state_frames, model.successor_frames, model.next_state, model.path_starts)
+    proposals, rejected = 0, 0
+    while True:
+        t, walk.lead, walk.left, walk.ramp = segment(
+            *fixed, is_rate, weights, uniforms, order, block, float(pull),
+            walk.t, walk.lead, walk.left, walk.ramp, walk.offset, walk.gap, walk.spent, walk.out, walk.walked,
+        )  # fmt: skip
+        walk.t = t
+        if t >= n_out:
+            break
+        # a jump is due at frame t: drawn from the walked state's neighbourhood, accepted
+        # with the Metropolis-Hastings probability
+        u = uniforms[:, t + order]
+        walk.proposed[t] = True
+        proposals += 1
+        rows, proposal = jump_row(model, walk.lead)
+        cumulative = np.cumsum(proposal)
+        m = min(int(cumulative.searchsorted(u[1] * cumulative[-1], "right")), model.k - 1)
+        if u[2] < acceptance(model, walk.lead, m):
+            other = int(rows[m])
+            walk.offset += (
+                model.frames[model.state_frames[walk.lead, 0]] - model.frames[model.state_frames[other, 0]]
+            )
+            walk.lead = other
+        else:
+            rejected += 1
+        walk.left = block
     first = model.state_frames[start, :order][::-1][:n_frames]  # oldest first
-    out = np.empty((n_frames, model.frames.shape[1]))
+    out = np.empty((n_frames, n_dims))
     source = np.empty(n_frames, dtype=np.int64)
     previous = np.empty(n_frames, dtype=np.int64)
     out[: len(first)] = model.frames[first]
     source[: len(first)] = previous[: len(first)] = first
-    out[order:], source[order:] = frames, model.successor_frames[walked]
-    previous[order:] = model.state_frames[walked, 0]
+    out[order:], source[order:] = walk.out, model.successor_frames[walk.walked]
+    previous[order:] = model.state_frames[walk.walked, 0]
     neighbours = np.zeros(n_frames, dtype=np.int64)
-    neighbours[order:][proposed] = model.neighbours.shape[1]
+    neighbours[order:][walk.proposed] = model.k
     return LgbResult(
-        out,
-        source,
-        neighbours,
-        np.ones(n_frames, dtype=np.int64),
-        searches=int(np.count_nonzero(proposed)),
-        fallbacks=int(rejected),
+        out, source, neighbours, np.ones(n_frames, dtype=np.int64), searches=proposals, fallbacks=rejected,
         previous=previous,
-    )
+    )  # fmt: skip
 
 
-def _walk(
-    frames, state_frames, successor_frames, next_state, path_starts, neighbours, cumulative,
-    acceptance, is_rate, weights, uniforms, start, order, block, pull,
+class _WalkState:
+    """What the walk carries from one segment to the next (arrays changed in place)."""
+
+    def __init__(self, n_out: int, n_dims: int, n_paths: int, start: int, block: int, join: int) -> None:
+        self.out = np.empty((n_out, n_dims))
+        self.walked = np.empty(n_out, dtype=np.int64)
+        self.proposed = np.zeros(n_out, dtype=bool)
+        self.offset = np.zeros(n_dims)  # left by jumps, decaying by `pull`
+        self.gap = np.zeros(n_dims)  # left by a join, ramped away
+        self.spent = np.zeros(n_paths, dtype=np.int64)  # frames walked on each path
+        self.t, self.lead, self.left, self.ramp = 0, int(start), int(block), int(join)
+
+
+def _walk_segment(
+    frames, state_frames, successor_frames, next_state, path_starts, is_rate, weights, uniforms, order,
+    block, pull, t, lead, left, ramp, offset, gap, spent, out, walked,
 ):  # fmt: skip
-    """The numpy reference loop: frames (N - p, D), walked states, proposal flags, rejections."""
-    n_out = max(uniforms.shape[1] - order, 0)
-    n_dims, k = frames.shape[1], neighbours.shape[1]
+    """The numpy reference of the frames between two proposals: from frame ``t`` until a
+    jump is due (``left`` reaches 0) or the output is full; returns ``(t, lead, left,
+    ramp)`` and fills ``out``, ``walked``, ``offset``, ``gap``, ``spent`` in place."""
+    n_out = out.shape[0]
     lengths = np.diff(path_starts)
     total = int(lengths.sum())
-    spent = np.zeros(len(lengths), dtype=np.int64)
-    path_of = np.repeat(np.arange(len(lengths)), lengths)
-    out = np.empty((n_out, n_dims))
-    walked = np.empty(n_out, dtype=np.int64)
-    proposed = np.zeros(n_out, dtype=bool)
-    rejected = 0
-    offset = np.zeros(n_dims)  # left by jumps, decaying by `pull`
-    gap = np.zeros(n_dims)  # left by a join, ramped away by `weights`
-    ramp = len(weights)  # frames into the current join (len: none)
-    lead, left = start, block
-    for t in range(n_out):
-        u = uniforms[:, t + order]
-        if left == 0:
-            left = block
-            proposed[t] = True
-            row = cumulative[lead]
-            m = min(int(row.searchsorted(u[1] * row[-1], "right")), k - 1)
-            if u[2] < acceptance[lead, m]:
-                other = int(neighbours[lead, m])
-                offset += frames[state_frames[lead, 0]] - frames[state_frames[other, 0]]
-                lead = other
-            else:
-                rejected += 1
+    while t < n_out and left > 0:
         offset *= 1.0 - pull
         offset[is_rate] = 0.0
         successor = frames[successor_frames[lead]]
@@ -411,18 +419,18 @@ def _walk(
             ramp += 1
         frame[is_rate] = successor[is_rate]
         out[t], walked[t] = frame, lead
-        path = path_of[lead]
-        spent[path] += 1
+        spent[np.searchsorted(path_starts, lead, "right") - 1] += 1
         lead = int(next_state[lead])
         left -= 1
         if lead < 0:
             # the recording that lags most behind its share of the capture, exactly
             # (integers); ties by the fourth draw
-            deficit = lengths * (spent.sum()) - spent * total
+            deficit = lengths * spent.sum() - spent * total
             ties = np.flatnonzero(deficit == deficit.max())
-            path = int(ties[min(int(u[3] * len(ties)), len(ties) - 1)])
+            path = int(ties[min(int(uniforms[3, t + order] * len(ties)), len(ties) - 1)])
             lead, left = int(path_starts[path]), block
-            gap = frame - offset - frames[state_frames[lead, 0]]
+            gap[:] = frame - offset - frames[state_frames[lead, 0]]
             gap[is_rate] = 0.0
             ramp = 0
-    return out, walked, proposed, rejected
+        t += 1
+    return t, lead, left, ramp

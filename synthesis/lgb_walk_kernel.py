@@ -1,71 +1,28 @@
-"""The walk of :mod:`synthesis.lgb_walk`, compiled: the same steps as its ``_walk``, bit for bit.
+"""The frames of :mod:`synthesis.lgb_walk` between two proposed jumps, compiled.
 
-A frame-by-frame recursion (each frame starts from the state the previous one reached), so
-it cannot be vectorised over frames; compiled it runs in microseconds per frame instead of
-the numpy loop's tens. This module imports numba; :mod:`synthesis.lgb_walk` imports it
-only when the compiled path runs.
+The same steps as :func:`synthesis.lgb_walk._walk_segment`, bit for bit: a frame-by-frame
+recursion (each frame starts from the state the previous one reached), so it cannot be
+vectorised over frames; compiled it takes well under a microsecond a frame instead of the
+numpy loop's ten. The proposals between segments stay in Python (a neighbourhood query of
+the walked state, a few hundred per 30,000 frames). This module imports numba;
+:mod:`synthesis.lgb_walk` imports it only when the compiled path runs.
 """
 
 from __future__ import annotations
 
-import numpy as np
 from numba import njit
 
 
 @njit(cache=True)
-def _search_right(row: np.ndarray, value: float) -> int:
-    """``np.searchsorted(row, value, "right")`` on a sorted row."""
-    lo, hi = 0, len(row)
-    while lo < hi:
-        mid = (lo + hi) // 2
-        if row[mid] <= value:
-            lo = mid + 1
-        else:
-            hi = mid
-    return lo
-
-
-@njit(cache=True)
-def walk_compiled(
-    frames, state_frames, successor_frames, next_state, path_starts, neighbours, cumulative,
-    acceptance, is_rate, weights, uniforms, start, order, block, pull,
+def walk_segment_compiled(
+    frames, state_frames, successor_frames, next_state, path_starts, is_rate, weights, uniforms, order,
+    block, pull, t, lead, left, ramp, offset, gap, spent, out, walked,
 ):  # fmt: skip
-    """See :func:`synthesis.lgb_walk._walk` (same arguments and results)."""
-    n_out = max(uniforms.shape[1] - order, 0)
-    n_dims, k = frames.shape[1], neighbours.shape[1]
+    """See :func:`synthesis.lgb_walk._walk_segment` (same arguments and results)."""
+    n_out, n_dims = out.shape
     n_paths = len(path_starts) - 1
-    lengths = np.empty(n_paths, dtype=np.int64)
-    for r in range(n_paths):
-        lengths[r] = path_starts[r + 1] - path_starts[r]
     total = path_starts[n_paths] - path_starts[0]
-    spent = np.zeros(n_paths, dtype=np.int64)
-    path_of = np.empty(path_starts[n_paths], dtype=np.int64)
-    for r in range(n_paths):
-        path_of[path_starts[r] : path_starts[r + 1]] = r
-    out = np.empty((n_out, n_dims))
-    walked = np.empty(n_out, dtype=np.int64)
-    proposed = np.zeros(n_out, dtype=np.bool_)
-    rejected = 0
-    offset = np.zeros(n_dims)
-    gap = np.zeros(n_dims)
-    deficit = np.empty(n_paths, dtype=np.int64)
-    ramp = len(weights)
-    lead, left = start, block
-    for t in range(n_out):
-        c = t + order
-        if left == 0:
-            left = block
-            proposed[t] = True
-            row = cumulative[lead]
-            m = min(_search_right(row, uniforms[1, c] * row[k - 1]), k - 1)
-            if uniforms[2, c] < acceptance[lead, m]:
-                other = neighbours[lead, m]
-                own, theirs = state_frames[lead, 0], state_frames[other, 0]
-                for d in range(n_dims):
-                    offset[d] += frames[own, d] - frames[theirs, d]
-                lead = other
-            else:
-                rejected += 1
+    while t < n_out and left > 0:
         s = successor_frames[lead]
         joining = ramp < len(weights)
         for d in range(n_dims):
@@ -81,7 +38,10 @@ def walk_compiled(
         if joining:
             ramp += 1
         walked[t] = lead
-        spent[path_of[lead]] += 1
+        path = 0
+        while path + 1 < n_paths and path_starts[path + 1] <= lead:
+            path += 1
+        spent[path] += 1
         lead = next_state[lead]
         left -= 1
         if lead < 0:
@@ -91,15 +51,15 @@ def walk_compiled(
             best = -(2**62)
             ties = 0
             for r in range(n_paths):
-                deficit[r] = lengths[r] * done - spent[r] * total
-                if deficit[r] > best:
-                    best, ties = deficit[r], 1
-                elif deficit[r] == best:
+                deficit = (path_starts[r + 1] - path_starts[r]) * done - spent[r] * total
+                if deficit > best:
+                    best, ties = deficit, 1
+                elif deficit == best:
                     ties += 1
-            pick = min(int(uniforms[3, c] * ties), ties - 1)
-            path = 0
+            pick = min(int(uniforms[3, t + order] * ties), ties - 1)
             for r in range(n_paths):
-                if deficit[r] == best:
+                deficit = (path_starts[r + 1] - path_starts[r]) * done - spent[r] * total
+                if deficit == best:
                     if pick == 0:
                         path = r
                         break
@@ -109,4 +69,5 @@ def walk_compiled(
             for d in range(n_dims):
                 gap[d] = 0.0 if is_rate[d] else out[t, d] - offset[d] - frames[first, d]
             ramp = 0
-    return out, walked, proposed, rejected
+        t += 1
+    return t, lead, left, ramp

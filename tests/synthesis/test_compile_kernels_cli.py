@@ -43,12 +43,12 @@ _WORKER = """
 from synthesis.demo_actor import generate_clip
 from synthesis.resample import emotion_trajectories, resample_trajectories
 from synthesis.lgb_kernels import lgb_dynamic_compiled, lgb_generate_compiled
-from synthesis.lgb_walk_kernel import walk_compiled
+from synthesis.lgb_walk_kernel import walk_segment_compiled
 
 inputs = emotion_trajectories([generate_clip(a, "neutral", rng=0) for a in ("wave", "walk")])
 for method in ("walk", "dynamic", "paper"):
     resample_trajectories(inputs, 300, rng=0, method=method)
-for kernel in (walk_compiled, lgb_dynamic_compiled, lgb_generate_compiled):
+for kernel in (walk_segment_compiled, lgb_dynamic_compiled, lgb_generate_compiled):
     print(kernel.__name__, len(kernel.stats.cache_hits), len(kernel.stats.cache_misses))
 """
 
@@ -63,4 +63,9 @@ def test_a_worker_after_compile_kernels_compiles_no_lgb_kernel(tmp_path):
     assert out.returncode == 0, out.stderr
     stats = {name: (int(hits), int(misses)) for name, hits, misses in map(str.split, out.stdout.splitlines())}
     # loaded from the cache (a hit), never compiled again in the worker (no miss)
-    assert stats == {"walk_compiled": (1, 0), "lgb_dynamic_compiled": (1, 0), "lgb_generate_compiled": (1, 0)}
+    expected = {
+        "walk_segment_compiled": (1, 0),
+        "lgb_dynamic_compiled": (1, 0),
+        "lgb_generate_compiled": (1, 0),
+    }
+    assert stats == expected

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from synthesis.lgb_walk import join_weights, lgb_walk_fit, lgb_walk_generate
+from synthesis.lgb_walk import join_weights, jump_table, lgb_walk_fit, lgb_walk_generate
 
 
 def _recordings(seed: int = 0) -> tuple[np.ndarray, list[np.ndarray]]:
@@ -48,22 +48,27 @@ def test_jumps_leave_every_observed_state_equally_likely() -> None:
     frames, paths = _held_and_moving()
     model = lgb_walk_fit(frames, paths)
     n = model.n_states
+    neighbours, proposal, accept = jump_table(model)
     jump = np.zeros((n, n))
-    rows = np.repeat(np.arange(n), model.neighbours.shape[1])
-    np.add.at(jump, (rows, model.neighbours.ravel()), (model.proposal * model.acceptance).ravel())
+    rows = np.repeat(np.arange(n), model.k)
+    np.add.at(jump, (rows, neighbours.ravel()), (proposal * accept).ravel())
     jump[np.arange(n), np.arange(n)] += 1.0 - jump.sum(axis=1)
     np.testing.assert_allclose(jump.sum(axis=0), 1.0, atol=1e-12)
     # and detailed balance holds pair by pair
     np.testing.assert_allclose(jump, jump.T, atol=1e-12)
 
 
-def _stationary(model, acceptance, block: int = 9) -> np.ndarray:
+def _stationary(model, correct: bool, block: int = 9) -> np.ndarray:
     """Stationary distribution of one block of the walk (a jump, then ``block`` steps
-    along the path), one recording, by power iteration."""
+    along the path), one recording, by power iteration; without the Metropolis-Hastings
+    correction (every proposal accepted) unless ``correct``."""
     n = model.n_states
+    neighbours, proposal, accept = jump_table(model)
+    if not correct:
+        accept = np.ones_like(accept)
     jump = np.zeros((n, n))
-    rows = np.repeat(np.arange(n), model.neighbours.shape[1])
-    np.add.at(jump, (rows, model.neighbours.ravel()), (model.proposal * acceptance).ravel())
+    rows = np.repeat(np.arange(n), model.k)
+    np.add.at(jump, (rows, neighbours.ravel()), (proposal * accept).ravel())
     jump[np.arange(n), np.arange(n)] += 1.0 - jump.sum(axis=1)
     step = np.zeros((n, n))
     step[np.arange(n), np.where(model.next_state < 0, 0, model.next_state)] = 1.0
@@ -86,9 +91,9 @@ def test_the_walk_visits_held_and_moving_states_alike() -> None:
     frames = np.concatenate([moving[:200], 0.002 * rng.standard_normal((400, 2)), moving[200:]])
     model = lgb_walk_fit(frames, [np.arange(800)])
     held = (model.state_frames[:, 0] >= 200) & (model.state_frames[:, 0] < 600)
-    walked = _stationary(model, model.acceptance)
+    walked = _stationary(model, True)
     np.testing.assert_allclose(walked * model.n_states, 1.0, atol=1e-9)
-    uncorrected = _stationary(model, np.ones_like(model.acceptance))
+    uncorrected = _stationary(model, False)
     assert abs(uncorrected[held].sum() - held.mean()) > 0.1, uncorrected[held].sum()
 
 
