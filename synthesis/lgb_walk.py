@@ -40,7 +40,8 @@ Measured (``bench/bench_lgb_dynamics.py``, 30,000 frames, seed 11, the three met
 one run): every dynamics target of issue 11 met on 31 of the 40 process x input pairs
 (after IK of 60 s: 21), against 16 (11) for :mod:`synthesis.lgb_dynamic` and 0 for the
 paper's; KS at most 0.10 per dimension (dynamic: 0.35), novel share 0.97-1.00, longest
-copied run 1.3 s. The misses left: still shares a few frames above the input's (a walk
+copied run 1.3 s. The fit of the four processes at the paper's 2.5 M frames: 9.6 CPU s
+(``bench/bench_growth.py``). The misses left: still shares a few frames above the input's (a walk
 that occupies the states as the capture does has as many still frames, give or take the
 noise), and the demo actor's lower body up to 2.7x as fast: its feet are planted on about
 a third of the frames and moving on the rest, so the median sits between the two modes
