@@ -38,8 +38,8 @@ member; the paper draws a cell of the neighbourhood and emits its barycentre]*
 
 Measured (``bench/bench_lgb_dynamics.py``, 30,000 frames, seed 11, the three methods in
 one run): every dynamics target of issue 11 met on 31 of the 40 process x input pairs
-(after IK of 60 s: 21), against 16 (11) for :mod:`synthesis.lgb_dynamic` and 0 for the
-paper's; KS at most 0.10 per dimension (dynamic: 0.35), novel share 0.97-1.00, longest
+(after IK of the whole output: 26), against 16 (13) for :mod:`synthesis.lgb_dynamic` and
+0 for the paper's; KS at most 0.10 per dimension (dynamic: 0.35), novel share 0.97-1.00, longest
 copied run 1.3 s. The fit of the four processes at the paper's 2.5 M frames: 9.6 CPU s
 (``bench/bench_growth.py``). The misses left: still shares a few frames above the input's (a walk
 that occupies the states as the capture does has as many still frames, give or take the
