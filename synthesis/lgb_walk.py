@@ -45,10 +45,13 @@ copied run 1.3 s. The fit of the four processes at the paper's 2.5 M frames: 9.6
 that occupies the states as the capture does has as many still frames, give or take the
 noise), and the demo actor's lower body up to 2.7x as fast: its feet are planted on about
 a third of the frames and moving on the rest, so the median sits between the two modes
-and moves with a few points of still share (0.32 in the capture, 0.23 here: the offsets
-left by jumps slide the planted feet). The loop below is the numpy reference;
-``backend="numba"`` runs
-:func:`synthesis.lgb_walk_kernel.walk_compiled`, the same steps compiled, bit for bit.
+and moves with a few points of still share (0.32 in the capture, 0.23 here: the joins
+move planted feet; at 90,000 frames the walked observations' own still share is 0.363
+against the capture's 0.371). Proposals are Python (a kd-tree query of the walked and the
+proposed state, :func:`jump_row`, :func:`acceptance`); the frames between two proposals
+are :func:`_walk_segment`, the numpy reference, or with ``backend="numba"``
+:func:`synthesis.lgb_walk_kernel.walk_segment_compiled`, the same steps compiled, bit for
+bit.
 """
 
 from __future__ import annotations
@@ -67,7 +70,10 @@ __all__ = [
     "METHODS_TEXT",
     "WALK_NEIGHBOURS",
     "WalkModel",
+    "acceptance",
     "join_weights",
+    "jump_row",
+    "jump_table",
     "lgb_walk_fit",
     "lgb_walk_generate",
 ]
