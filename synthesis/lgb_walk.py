@@ -63,7 +63,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from synthesis.lgb import LgbResult
-from synthesis.lgb_checks import _as_generator, _check_int
+from synthesis.lgb_checks import _as_generator, _check_fit, _check_int
 from synthesis.lgb_dynamic import level_columns, velocity_states
 
 __all__ = [
@@ -144,20 +144,6 @@ class WalkModel:
         return int(self.states.shape[0])
 
 
-def _paths(frames: np.ndarray, paths: Sequence[np.ndarray] | None) -> list[np.ndarray]:
-    if paths is None:
-        return [np.arange(len(frames))]
-    out = []
-    for path in paths:
-        path = np.asarray(path)
-        if path.ndim != 1 or not np.issubdtype(path.dtype, np.integer):
-            raise ValueError("each path must be a 1-D integer array of rows of `frames`")
-        if path.size and (path.min() < 0 or path.max() >= len(frames)):
-            raise ValueError(f"a path indexes outside `frames` (0..{len(frames) - 1})")
-        out.append(path.astype(np.int64))
-    return out
-
-
 def jump_row(model: WalkModel, i: int) -> tuple[np.ndarray, np.ndarray]:
     """State ``i``'s ``k`` nearest other states (nearest first) and ``q(i -> them)``.
 
@@ -230,20 +216,16 @@ def lgb_walk_fit(
     >>> model.n_states, model.path_starts.tolist(), jump_row(model, 0)[0].shape
     (396, [0, 198, 396], (10,))
     """
+    neighbours = _check_int("neighbours", neighbours, 1)
+    frames, paths, order = _check_fit(frames, paths, order, 1, 1)
     # C order: resample's column selection gives a Fortran-ordered array, and the compiled
     # loop is cached for one layout (compile-kernels would warm the other)
-    frames = np.ascontiguousarray(frames, dtype=np.float64)
-    if frames.ndim != 2 or not np.all(np.isfinite(frames)):
-        raise ValueError(f"`frames` must be a finite (M, D) array, got shape {frames.shape}")
-    order = _check_int("order", order, 1)
-    neighbours = _check_int("neighbours", neighbours, 1)
+    frames = np.ascontiguousarray(frames)
     if not (np.isfinite(velocity_weight) and velocity_weight >= 0):
         raise ValueError(f"`velocity_weight` must be a non-negative number, got {velocity_weight!r}")
     level = level_columns(frames.shape[1], rate_columns)
     q = max(order, 2)
-    windows = [
-        np.lib.stride_tricks.sliding_window_view(p, q + 1) for p in _paths(frames, paths) if p.size > q
-    ]
+    windows = [np.lib.stride_tricks.sliding_window_view(p, q + 1) for p in paths if p.size > q]
     if not windows:
         raise ValueError(f"no path is longer than {q} frames: no observed succession with a velocity")
     lengths = np.array([len(w) for w in windows])

@@ -312,17 +312,6 @@ def test_bandai_walk_occupies_the_recordings_as_the_capture(bandai_walk) -> None
             np.testing.assert_allclose(share, lengths / lengths.sum(), atol=0.02, err_msg=f"{style} {name}")
 
 
-def test_bandai_walk_compiled_pipeline_is_the_numpy_one(bandai) -> None:
-    from synthesis.resample import emotion_trajectories, resample_trajectories
-
-    inputs = emotion_trajectories(bandai["tired"])
-    a = resample_trajectories(inputs, 3000, rng=4, backend="numpy")
-    b = resample_trajectories(inputs, 3000, rng=4, backend="numba")
-    for name in a.results:
-        assert _same(a.results[name], b.results[name]), name
-    np.testing.assert_array_equal(a.trajectories.root_positions, b.trajectories.root_positions)
-
-
 def test_paper_lgb_is_the_jittery_baseline(bandai) -> None:
     _, _, before, after = _figures(bandai["happy"], 6000, method="paper")
     for name in before:
@@ -348,14 +337,16 @@ def test_dynamic_root_integrates_the_height_and_copies_the_rates(bandai) -> None
     np.testing.assert_allclose(np.linalg.norm(t["hand_r"] - t["elbow_r"], axis=1), np.median(length))
 
 
-def test_bandai_compiled_pipeline_is_the_numpy_one(bandai) -> None:
+@pytest.mark.parametrize("method, style, n_frames", [("dynamic", "sad", 2000), ("walk", "tired", 3000)])
+def test_bandai_compiled_pipeline_is_the_numpy_one(bandai, method: str, style: str, n_frames: int) -> None:
     from synthesis.resample import emotion_trajectories, resample_trajectories
 
-    inputs = emotion_trajectories(bandai["sad"])
-    a = resample_trajectories(inputs, 2000, rng=4, backend="numpy")
-    b = resample_trajectories(inputs, 2000, rng=4, backend="numba")
+    inputs = emotion_trajectories(bandai[style])
+    a = resample_trajectories(inputs, n_frames, rng=4, backend="numpy", method=method)
+    b = resample_trajectories(inputs, n_frames, rng=4, backend="numba", method=method)
     for name in a.results:
         assert _same(a.results[name], b.results[name]), name
+    np.testing.assert_array_equal(a.trajectories.root_positions, b.trajectories.root_positions)
 
 
 def test_bandai_after_ik_keeps_the_bounce(bandai) -> None:
